@@ -1,0 +1,83 @@
+cmake_minimum_required(VERSION 3.18)
+project(test3r VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+# The core (network, prompts, TTT, alignment optimiser, tensor file parsers) needs only LibTorch and
+# header-only libraries, so it builds on GPU machines that have nothing but a PyTorch install.
+option(TEST3R_CORE_ONLY "Build only the LibTorch core, its tests and the benchmark" OFF)
+option(TEST3R_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(TEST3R_SANITIZE_PARSERS "Build only the parser tests with ASan+UBSan (no LibTorch)" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+set(TEST3R_WARNINGS -Wall -Wextra -Werror)
+include(cmake/Test3rModule.cmake)
+
+find_package(nlohmann_json REQUIRED)
+if(TEST3R_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  include(GoogleTest)
+endif()
+
+if(TEST3R_SANITIZE_PARSERS)
+  include(cmake/SanitizedParsers.cmake)
+  return()
+endif()
+
+find_package(Torch REQUIRED)
+set(CMAKE_CXX_FLAGS "${CMAKE_CXX_FLAGS} ${TORCH_CXX_FLAGS}")
+
+# ---- core: LibTorch + header-only ----
+test3r_module(util   DEPS torch nlohmann_json::nlohmann_json PCH)
+test3r_module(io     DEPS test3r_util)
+test3r_module(model  DEPS test3r_io)
+test3r_module(align  DEPS test3r_io)
+
+if(NOT TEST3R_CORE_ONLY)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+  find_package(CLI11 REQUIRED)
+  find_package(spdlog REQUIRED)
+  test3r_module(image DEPS test3r_io ${OpenCV_LIBS})
+  test3r_module(pose  DEPS test3r_align ${OpenCV_LIBS})
+endif()
+
+# ---- the CLI ----
+if(NOT TEST3R_CORE_ONLY)
+  file(GLOB TEST3R_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.cc)
+  list(FILTER TEST3R_TOOL_SOURCES EXCLUDE REGEX "_test\\.cc$")
+  add_executable(test3r_cli ${TEST3R_TOOL_SOURCES})
+  set_target_properties(test3r_cli PROPERTIES OUTPUT_NAME test3r)
+  target_link_libraries(test3r_cli PRIVATE test3r_model test3r_image CLI11::CLI11 spdlog::spdlog)
+  target_compile_options(test3r_cli PRIVATE ${TEST3R_WARNINGS})
+  target_precompile_headers(test3r_cli REUSE_FROM test3r_util)
+  if(TEST3R_BUILD_TESTS)
+    add_executable(test3r_cli_tests tools/cli_test.cc)
+    target_link_libraries(test3r_cli_tests PRIVATE test3r_model GTest::gtest GTest::gtest_main)
+    target_compile_definitions(test3r_cli_tests PRIVATE TEST3R_CLI_PATH="$<TARGET_FILE:test3r_cli>")
+    target_compile_options(test3r_cli_tests PRIVATE ${TEST3R_WARNINGS})
+    target_precompile_headers(test3r_cli_tests REUSE_FROM test3r_util)
+    add_dependencies(test3r_cli_tests test3r_cli)
+    gtest_discover_tests(test3r_cli_tests DISCOVERY_TIMEOUT 60
+                         PROPERTIES ENVIRONMENT "TEST3R_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=PASSIVE")
+  endif()
+endif()
+
+# ---- benchmarks ----
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  file(GLOB TEST3R_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cc)
+  add_executable(test3r_bench ${TEST3R_BENCH_SOURCES})
+  target_link_libraries(test3r_bench PRIVATE test3r_model benchmark::benchmark)
+  target_compile_options(test3r_bench PRIVATE ${TEST3R_WARNINGS})
+  target_precompile_headers(test3r_bench REUSE_FROM test3r_util)
+endif()

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs the Debian packages test3r needs (idempotent), then configures and builds a Release tree.
+# Usage: scripts/setup.sh [--no-build] [BUILD_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config ccache
+  libtorch-dev libopenblas0-pthread
+  libopencv-dev libopen3d-dev
+  nlohmann-json3-dev libcli11-dev libspdlog-dev libtinygltf-dev libstb-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libzip-dev zlib1g-dev
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+build=1
+if [ "${1:-}" = "--no-build" ]; then build=0; shift; fi
+BUILD_DIR=${1:-build}
+if ((build)); then
+  cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build "$BUILD_DIR" -j "$(nproc)"
+fi
