@@ -1,0 +1,139 @@
+#include "test3r/model/blocks.h"
+
+#include <torch/torch.h>
+
+#include <cmath>
+
+namespace test3r::model {
+
+namespace F = torch::nn::functional;
+
+constexpr double kLayerNormEps = 1e-6;  // CroCo's partial(nn.LayerNorm, eps=1e-6)
+
+RopeTables MakeRopeTables(const at::Tensor& positions, int64_t head_dim, double freq,
+                          at::ScalarType dtype) {
+  const int64_t half = head_dim / 2;  // each of y and x gets half of the head dim
+  auto fopts = torch::TensorOptions().dtype(torch::kFloat32).device(positions.device());
+  // Same float32 arithmetic as croco's RoPE2D.get_cos_sin: inv_freq = 1 / freq^(2i/half).
+  at::Tensor inv_freq =
+      1.0 / torch::pow(freq, torch::arange(0, half, 2, fopts) / static_cast<double>(half));
+  const int64_t max_pos = positions.numel() ? positions.max().item<int64_t>() + 1 : 1;
+  at::Tensor t = torch::arange(max_pos, fopts);
+  at::Tensor freqs = torch::outer(t, inv_freq).to(dtype);
+  freqs = torch::cat({freqs, freqs}, -1);
+  at::Tensor cos = freqs.cos(), sin = freqs.sin();  // [max_pos, half]
+  at::Tensor py = positions.select(-1, 0).to(torch::kLong);
+  at::Tensor px = positions.select(-1, 1).to(torch::kLong);
+  RopeTables r;
+  r.cos_y = F::embedding(py, cos).unsqueeze(1);
+  r.sin_y = F::embedding(py, sin).unsqueeze(1);
+  r.cos_x = F::embedding(px, cos).unsqueeze(1);
+  r.sin_x = F::embedding(px, sin).unsqueeze(1);
+  return r;
+}
+
+static at::Tensor RotateHalf(const at::Tensor& x) {
+  auto parts = x.chunk(2, -1);
+  return torch::cat({-parts[1], parts[0]}, -1);
+}
+
+at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope) {
+  auto yx = tokens.chunk(2, -1);
+  at::Tensor y = yx[0] * rope.cos_y + RotateHalf(yx[0]) * rope.sin_y;
+  at::Tensor x = yx[1] * rope.cos_x + RotateHalf(yx[1]) * rope.sin_x;
+  return torch::cat({y, x}, -1);
+}
+
+at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
+                                     const at::Tensor& v) {
+  const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
+#if TORCH_VERSION_MAJOR >= 2
+  return at::scaled_dot_product_attention(q, k, v, {}, 0.0, false, scale);
+#else
+  at::Tensor attn = torch::matmul(q, k.transpose(-2, -1)).mul_(scale);
+  return torch::matmul(attn.softmax(-1), v);
+#endif
+}
+
+MlpImpl::MlpImpl(int64_t dim, int64_t hidden, int64_t out) {
+  fc1 = register_module("fc1", torch::nn::Linear(dim, hidden));
+  fc2 = register_module("fc2", torch::nn::Linear(hidden, out > 0 ? out : dim));
+}
+
+at::Tensor MlpImpl::forward(const at::Tensor& x) { return fc2(F::gelu(fc1(x))); }
+
+AttentionImpl::AttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
+  qkv = register_module("qkv", torch::nn::Linear(dim, dim * 3));
+  proj = register_module("proj", torch::nn::Linear(dim, dim));
+}
+
+at::Tensor AttentionImpl::forward(const at::Tensor& x, const RopeTables& rope) {
+  const int64_t B = x.size(0), N = x.size(1), C = x.size(2);
+  // [B, N, 3, heads, hd] -> [3, B, heads, N, hd]
+  at::Tensor qkv_t = qkv(x).reshape({B, N, 3, num_heads, C / num_heads}).permute({2, 0, 3, 1, 4});
+  at::Tensor q = qkv_t[0], k = qkv_t[1], v = qkv_t[2];
+  if (rope.defined()) {
+    q = ApplyRope(q, rope);
+    k = ApplyRope(k, rope);
+  }
+  at::Tensor out = ScaledDotProductAttention(q, k, v).transpose(1, 2).reshape({B, N, C});
+  return proj(out);
+}
+
+CrossAttentionImpl::CrossAttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
+  projq = register_module("projq", torch::nn::Linear(dim, dim));
+  projk = register_module("projk", torch::nn::Linear(dim, dim));
+  projv = register_module("projv", torch::nn::Linear(dim, dim));
+  proj = register_module("proj", torch::nn::Linear(dim, dim));
+}
+
+at::Tensor CrossAttentionImpl::forward(const at::Tensor& query, const at::Tensor& memory,
+                                       const RopeTables& qrope, const RopeTables& krope) {
+  const int64_t B = query.size(0), Nq = query.size(1), C = query.size(2), Nk = memory.size(1);
+  const int64_t hd = C / num_heads;
+  at::Tensor q = projq(query).reshape({B, Nq, num_heads, hd}).permute({0, 2, 1, 3});
+  at::Tensor k = projk(memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
+  at::Tensor v = projv(memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
+  if (qrope.defined()) {
+    q = ApplyRope(q, qrope);
+    k = ApplyRope(k, krope);
+  }
+  at::Tensor out = ScaledDotProductAttention(q, k, v).transpose(1, 2).reshape({B, Nq, C});
+  return proj(out);
+}
+
+static torch::nn::LayerNorm MakeNorm(int64_t dim) {
+  return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(kLayerNormEps));
+}
+
+BlockImpl::BlockImpl(int64_t dim, int64_t heads, int64_t mlp_dim) {
+  norm1 = register_module("norm1", MakeNorm(dim));
+  attn = register_module("attn", Attention(dim, heads));
+  norm2 = register_module("norm2", MakeNorm(dim));
+  mlp = register_module("mlp", Mlp(dim, mlp_dim));
+}
+
+at::Tensor BlockImpl::forward(const at::Tensor& x_in, const RopeTables& rope) {
+  at::Tensor x = x_in + attn(norm1(x_in), rope);
+  return x + mlp(norm2(x));
+}
+
+DecoderBlockImpl::DecoderBlockImpl(int64_t dim, int64_t heads, int64_t mlp_dim, bool norm_memory) {
+  norm1 = register_module("norm1", MakeNorm(dim));
+  attn = register_module("attn", Attention(dim, heads));
+  cross_attn = register_module("cross_attn", CrossAttention(dim, heads));
+  norm2 = register_module("norm2", MakeNorm(dim));
+  norm3 = register_module("norm3", MakeNorm(dim));
+  mlp = register_module("mlp", Mlp(dim, mlp_dim));
+  if (norm_memory) norm_y = register_module("norm_y", MakeNorm(dim));
+}
+
+at::Tensor DecoderBlockImpl::forward(const at::Tensor& x_in, const at::Tensor& y,
+                                     const RopeTables& xrope, const RopeTables& yrope) {
+  at::Tensor x = x_in + attn(norm1(x_in), xrope);
+  at::Tensor y_normed = norm_y ? norm_y(y) : y;
+  x = x + cross_attn(norm2(x), y_normed, xrope, yrope);
+  return x + mlp(norm3(x));
+}
+
+}  // namespace test3r::model

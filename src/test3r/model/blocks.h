@@ -1,0 +1,80 @@
+#pragma once
+
+// Transformer building blocks of CroCo/DUSt3R, with upstream's parameter names.
+
+#include <ATen/core/Tensor.h>
+#include <torch/nn/module.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+#include <torch/nn/pimpl.h>
+
+namespace test3r::model {
+
+// 2-D rotary embedding tables for one set of token positions: the head dim is split in halves,
+// the first rotated by the y position, the second by x (croco's RoPE2D, frequency base `freq`).
+struct RopeTables {
+  at::Tensor cos_y, sin_y, cos_x, sin_x;  // [B, 1, N, head_dim/2]
+  bool defined() const { return cos_y.defined(); }
+};
+
+// positions: [B, N, 2] integer (y, x). Tables are in `dtype` on the positions' device.
+RopeTables MakeRopeTables(const at::Tensor& positions, int64_t head_dim, double freq,
+                          at::ScalarType dtype);
+// tokens: [B, heads, N, head_dim].
+at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope);
+
+class MlpImpl : public torch::nn::Module {
+ public:
+  MlpImpl(int64_t dim, int64_t hidden, int64_t out = -1);  // out defaults to dim
+  at::Tensor forward(const at::Tensor& x);
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+};
+TORCH_MODULE(Mlp);
+
+class AttentionImpl : public torch::nn::Module {
+ public:
+  AttentionImpl(int64_t dim, int64_t num_heads);
+  at::Tensor forward(const at::Tensor& x, const RopeTables& rope);
+  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  int64_t num_heads;
+};
+TORCH_MODULE(Attention);
+
+class CrossAttentionImpl : public torch::nn::Module {
+ public:
+  CrossAttentionImpl(int64_t dim, int64_t num_heads);
+  at::Tensor forward(const at::Tensor& query, const at::Tensor& memory, const RopeTables& qrope,
+                     const RopeTables& krope);
+  torch::nn::Linear projq{nullptr}, projk{nullptr}, projv{nullptr}, proj{nullptr};
+  int64_t num_heads;
+};
+TORCH_MODULE(CrossAttention);
+
+// Pre-norm ViT block: x += attn(norm1(x)); x += mlp(norm2(x)).
+class BlockImpl : public torch::nn::Module {
+ public:
+  BlockImpl(int64_t dim, int64_t num_heads, int64_t mlp_dim);
+  at::Tensor forward(const at::Tensor& x, const RopeTables& rope);
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+  Attention attn{nullptr};
+  Mlp mlp{nullptr};
+};
+TORCH_MODULE(Block);
+
+// x += attn(norm1(x)); x += cross_attn(norm2(x), norm_y(y)); x += mlp(norm3(x)).
+class DecoderBlockImpl : public torch::nn::Module {
+ public:
+  DecoderBlockImpl(int64_t dim, int64_t num_heads, int64_t mlp_dim, bool norm_memory);
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& y, const RopeTables& xrope,
+                     const RopeTables& yrope);
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr}, norm_y{nullptr};
+  Attention attn{nullptr};
+  CrossAttention cross_attn{nullptr};
+  Mlp mlp{nullptr};
+};
+TORCH_MODULE(DecoderBlock);
+
+// softmax(q k^T * scale) v over [B, heads, N, head_dim] tensors.
+at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
+
+}  // namespace test3r::model

@@ -1,0 +1,177 @@
+#include "test3r/model/config.h"
+
+#include <cmath>
+#include <sstream>
+
+#include "test3r/util/error.h"
+
+namespace test3r::model {
+
+namespace {
+
+RegressionMode ParseMode(const nlohmann::json& j, const std::string& key,
+                         const std::string& source) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_string() || !j[1].is_number() ||
+      !j[2].is_number()) {
+    Fail(source, ": ", key, " must be [mode, vmin, vmax], got ", j.dump());
+  }
+  RegressionMode m{j[0].get<std::string>(), j[1].get<double>(), j[2].get<double>()};
+  return m;
+}
+
+nlohmann::json ModeToJson(const RegressionMode& m) {
+  return nlohmann::json::array({m.mode, m.vmin, m.vmax});
+}
+
+template <typename T>
+void ReadIf(const nlohmann::json& j, const char* key, T* out, const std::string& source) {
+  if (!j.contains(key) || j[key].is_null()) return;
+  try {
+    *out = j[key].get<T>();
+  } catch (const std::exception&) {
+    Fail(source, ": config key '", key, "' has an invalid value ", j[key].dump());
+  }
+}
+
+}  // namespace
+
+double ModelConfig::rope_freq() const {
+  if (pos_embed.rfind("RoPE", 0) != 0) return 0.0;
+  return std::stod(pos_embed.substr(4));
+}
+
+void ModelConfig::SetDefaultDptHooks() {
+  const int l2 = dec_depth;
+  dpt.hooks = {0, l2 * 2 / 4, l2 * 3 / 4, l2};
+  dpt.dim_tokens = {enc_embed_dim, dec_embed_dim, dec_embed_dim, dec_embed_dim};
+}
+
+ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& source) {
+  if (!j.is_object()) Fail(source, ": model config is not a JSON object");
+  ModelConfig c;
+  ReadIf(j, "output_mode", &c.output_mode, source);
+  ReadIf(j, "head_type", &c.head_type, source);
+  if (j.contains("depth_mode")) c.depth_mode = ParseMode(j["depth_mode"], "depth_mode", source);
+  if (j.contains("conf_mode")) {
+    if (j["conf_mode"].is_null())
+      c.conf_mode.reset();
+    else
+      c.conf_mode = ParseMode(j["conf_mode"], "conf_mode", source);
+  }
+  ReadIf(j, "enc_embed_dim", &c.enc_embed_dim, source);
+  ReadIf(j, "enc_depth", &c.enc_depth, source);
+  ReadIf(j, "enc_num_heads", &c.enc_num_heads, source);
+  ReadIf(j, "dec_embed_dim", &c.dec_embed_dim, source);
+  ReadIf(j, "dec_depth", &c.dec_depth, source);
+  ReadIf(j, "dec_num_heads", &c.dec_num_heads, source);
+  ReadIf(j, "mlp_ratio", &c.mlp_ratio, source);
+  if (j.contains("img_size")) {
+    const auto& s = j["img_size"];
+    if (s.is_number_integer())
+      c.img_size = {s.get<int>(), s.get<int>()};
+    else if (s.is_array() && s.size() == 2)
+      c.img_size = {s[0].get<int>(), s[1].get<int>()};
+    else
+      Fail(source, ": img_size must be an int or [H, W], got ", s.dump());
+  }
+  ReadIf(j, "patch_size", &c.patch_size, source);
+  ReadIf(j, "pos_embed", &c.pos_embed, source);
+  ReadIf(j, "patch_embed_cls", &c.patch_embed_cls, source);
+  ReadIf(j, "landscape_only", &c.landscape_only, source);
+  ReadIf(j, "norm_im2_in_dec", &c.norm_im2_in_dec, source);
+  ReadIf(j, "freeze", &c.freeze, source);
+  ReadIf(j, "local_feat_dim", &c.local_feat_dim, source);
+  ReadIf(j, "two_confs", &c.two_confs, source);
+  ReadIf(j, "hidden_dim_factor", &c.hidden_dim_factor, source);
+
+  // Validate what this implementation supports, with the offending value in the message.
+  if (c.pos_embed.rfind("RoPE", 0) != 0) {
+    Fail(source, ": pos_embed '", c.pos_embed,
+         "' is not supported (only RoPE<freq>, as in all DUSt3R checkpoints)");
+  }
+  if (!(c.rope_freq() > 0))
+    Fail(source, ": invalid RoPE frequency in pos_embed '", c.pos_embed, "'");
+  if (c.patch_embed_cls != "PatchEmbedDust3R" && c.patch_embed_cls != "ManyAR_PatchEmbed") {
+    Fail(source, ": unknown patch_embed_cls '", c.patch_embed_cls, "'");
+  }
+  if (c.head_type != "linear" && c.head_type != "dpt" && c.head_type != "catmlp+dpt") {
+    Fail(source, ": unsupported head_type '", c.head_type, "' (linear, dpt or catmlp+dpt)");
+  }
+  if (c.output_mode != "pts3d" && c.output_mode.rfind("pts3d+desc", 0) != 0) {
+    Fail(source, ": unsupported output_mode '", c.output_mode, "'");
+  }
+  if ((c.head_type == "catmlp+dpt") != (c.output_mode != "pts3d")) {
+    Fail(source, ": head_type '", c.head_type, "' does not fit output_mode '", c.output_mode, "'");
+  }
+  if (c.output_mode != "pts3d" && c.local_feat_dim == 0)
+    c.local_feat_dim = std::stoi(c.output_mode.substr(10));
+  for (const auto& [name, value] : {std::pair<const char*, int>{"enc_embed_dim", c.enc_embed_dim},
+                                    {"enc_depth", c.enc_depth},
+                                    {"enc_num_heads", c.enc_num_heads},
+                                    {"dec_embed_dim", c.dec_embed_dim},
+                                    {"dec_depth", c.dec_depth},
+                                    {"dec_num_heads", c.dec_num_heads},
+                                    {"patch_size", c.patch_size}}) {
+    if (value <= 0) Fail(source, ": ", name, " must be positive, got ", value);
+  }
+  if (c.enc_embed_dim % c.enc_num_heads != 0 || (c.enc_embed_dim / c.enc_num_heads) % 4 != 0) {
+    Fail(source, ": enc_embed_dim ", c.enc_embed_dim, " must split into enc_num_heads ",
+         c.enc_num_heads, " heads of a multiple of 4 dims (2-D RoPE)");
+  }
+  if (c.dec_embed_dim % c.dec_num_heads != 0 || (c.dec_embed_dim / c.dec_num_heads) % 4 != 0) {
+    Fail(source, ": dec_embed_dim ", c.dec_embed_dim, " must split into dec_num_heads ",
+         c.dec_num_heads, " heads of a multiple of 4 dims (2-D RoPE)");
+  }
+  const std::string& dm = c.depth_mode.mode;
+  if (dm != "exp" && dm != "linear" && dm != "square")
+    Fail(source, ": unsupported depth_mode '", dm, "'");
+  if (c.conf_mode && c.conf_mode->mode != "exp" && c.conf_mode->mode != "sigmoid") {
+    Fail(source, ": unsupported conf_mode '", c.conf_mode->mode, "'");
+  }
+  c.SetDefaultDptHooks();
+  return c;
+}
+
+nlohmann::json ModelConfig::ToJson() const {
+  nlohmann::json j;
+  j["output_mode"] = output_mode;
+  j["head_type"] = head_type;
+  j["depth_mode"] = ModeToJson(depth_mode);
+  j["conf_mode"] = conf_mode ? ModeToJson(*conf_mode) : nlohmann::json();
+  j["enc_embed_dim"] = enc_embed_dim;
+  j["enc_depth"] = enc_depth;
+  j["enc_num_heads"] = enc_num_heads;
+  j["dec_embed_dim"] = dec_embed_dim;
+  j["dec_depth"] = dec_depth;
+  j["dec_num_heads"] = dec_num_heads;
+  j["mlp_ratio"] = mlp_ratio;
+  j["img_size"] = img_size;
+  j["patch_size"] = patch_size;
+  j["patch_embed_cls"] = patch_embed_cls;
+  j["pos_embed"] = pos_embed;
+  j["landscape_only"] = landscape_only;
+  j["freeze"] = freeze;
+  if (local_feat_dim > 0) {
+    j["local_feat_dim"] = local_feat_dim;
+    j["two_confs"] = two_confs;
+    j["hidden_dim_factor"] = hidden_dim_factor;
+  }
+  return j;
+}
+
+std::string ModelConfig::Summary() const {
+  std::ostringstream s;
+  s << "encoder ViT " << enc_embed_dim << "d x " << enc_depth << " (" << enc_num_heads
+    << " heads), decoder " << dec_embed_dim << "d x " << dec_depth << " (" << dec_num_heads
+    << " heads) x2, head " << head_type;
+  if (is_dpt()) {
+    s << " (feature " << dpt.feature_dim << ", last " << dpt.last_dim << ", layers "
+      << dpt.layer_dims[0] << "/" << dpt.layer_dims[1] << "/" << dpt.layer_dims[2] << "/"
+      << dpt.layer_dims[3] << ", hooks " << dpt.hooks[0] << "," << dpt.hooks[1] << ","
+      << dpt.hooks[2] << "," << dpt.hooks[3] << ")";
+  }
+  s << ", patch " << patch_size << ", " << pos_embed << ", output " << output_mode;
+  return s.str();
+}
+
+}  // namespace test3r::model

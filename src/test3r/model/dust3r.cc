@@ -1,0 +1,153 @@
+#include "test3r/model/dust3r.h"
+
+#include <torch/torch.h>
+
+#include <set>
+
+#include "test3r/util/error.h"
+
+namespace test3r::model {
+
+namespace nn = torch::nn;
+
+PatchEmbedImpl::PatchEmbedImpl(int64_t p, int64_t dim) : patch_size(p) {
+  proj = register_module("proj", nn::Conv2d(nn::Conv2dOptions(3, dim, p).stride(p)));
+}
+
+at::Tensor PatchEmbedImpl::forward(const at::Tensor& images) {
+  return proj(images).flatten(2).transpose(1, 2);
+}
+
+static nn::LayerNorm Norm(int64_t dim) {
+  return nn::LayerNorm(nn::LayerNormOptions({dim}).eps(1e-6));
+}
+
+Dust3rImpl::Dust3rImpl(const ModelConfig& c) : config_(c) {
+  patch_embed = register_module("patch_embed", PatchEmbed(c.patch_size, c.enc_embed_dim));
+  enc_blocks = register_module("enc_blocks", nn::ModuleList());
+  for (int i = 0; i < c.enc_depth; ++i)
+    enc_blocks->push_back(Block(c.enc_embed_dim, c.enc_num_heads, c.enc_mlp_dim()));
+  enc_norm = register_module("enc_norm", Norm(c.enc_embed_dim));
+  mask_token = register_parameter("mask_token", torch::zeros({1, 1, c.dec_embed_dim}));
+  decoder_embed = register_module("decoder_embed", nn::Linear(c.enc_embed_dim, c.dec_embed_dim));
+  dec_blocks = register_module("dec_blocks", nn::ModuleList());
+  dec_blocks2 = register_module("dec_blocks2", nn::ModuleList());
+  for (int i = 0; i < c.dec_depth; ++i) {
+    dec_blocks->push_back(
+        DecoderBlock(c.dec_embed_dim, c.dec_num_heads, c.dec_mlp_dim(), c.norm_im2_in_dec));
+    dec_blocks2->push_back(
+        DecoderBlock(c.dec_embed_dim, c.dec_num_heads, c.dec_mlp_dim(), c.norm_im2_in_dec));
+  }
+  dec_norm = register_module("dec_norm", Norm(c.dec_embed_dim));
+  downstream_head1 = register_module("downstream_head1", MakeHead(c));
+  downstream_head2 = register_module("downstream_head2", MakeHead(c));
+}
+
+at::Tensor Dust3rImpl::GridPositions(int64_t batch, int64_t h, int64_t w,
+                                     const at::Device& device) {
+  auto opts = torch::TensorOptions().dtype(torch::kLong).device(device);
+  at::Tensor y = torch::arange(h, opts).view({h, 1}).expand({h, w});
+  at::Tensor x = torch::arange(w, opts).view({1, w}).expand({h, w});
+  return torch::stack({y, x}, -1).reshape({1, h * w, 2}).expand({batch, h * w, 2}).contiguous();
+}
+
+Encoded Dust3rImpl::encode(const at::Tensor& images, bool keep_patch_embed) {
+  const int64_t p = config_.patch_size;
+  const int64_t H = images.size(2), W = images.size(3);
+  if (H % p != 0 || W % p != 0)
+    Fail("image size ", H, "x", W, " is not a multiple of the patch size ", p);
+  Encoded out;
+  out.height = H;
+  out.width = W;
+  at::Tensor x = patch_embed(images.to(patch_embed->proj->weight.scalar_type()));
+  if (keep_patch_embed) out.patch_embed = x;
+  out.positions = GridPositions(images.size(0), H / p, W / p, images.device());
+  const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
+  RopeTables rope = MakeRopeTables(out.positions, head_dim, config_.rope_freq(), x.scalar_type());
+  for (const auto& blk : *enc_blocks) x = blk->as<Block>()->forward(x, rope);
+  out.tokens = enc_norm(x);
+  return out;
+}
+
+Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
+  const int64_t head_dim = config_.dec_embed_dim / config_.dec_num_heads;
+  RopeTables rope1 =
+      MakeRopeTables(e1.positions, head_dim, config_.rope_freq(), e1.tokens.scalar_type());
+  const bool same_grid = e1.height == e2.height && e1.width == e2.width;
+  RopeTables rope2 = same_grid ? rope1
+                               : MakeRopeTables(e2.positions, head_dim, config_.rope_freq(),
+                                                e2.tokens.scalar_type());
+  Decoded out;
+  out.view1.push_back(e1.tokens);
+  out.view2.push_back(e2.tokens);
+  at::Tensor f1 = decoder_embed(e1.tokens);
+  at::Tensor f2 = decoder_embed(e2.tokens);
+  for (int i = 0; i < config_.dec_depth; ++i) {
+    at::Tensor n1 = dec_blocks[i]->as<DecoderBlock>()->forward(f1, f2, rope1, rope2);
+    at::Tensor n2 = dec_blocks2[i]->as<DecoderBlock>()->forward(f2, f1, rope2, rope1);
+    f1 = n1;
+    f2 = n2;
+    out.view1.push_back(f1);
+    out.view2.push_back(f2);
+  }
+  out.view1.back() = dec_norm(out.view1.back());
+  out.view2.back() = dec_norm(out.view2.back());
+  return out;
+}
+
+HeadOutput Dust3rImpl::head(int which, const LayerTokens& tokens, int64_t H, int64_t W) {
+  auto& h = which == 1 ? downstream_head1 : downstream_head2;
+  // Heads run in float32, as upstream disables autocast around them.
+  LayerTokens f32;
+  f32.reserve(tokens.size());
+  for (const auto& t : tokens) f32.push_back(t.to(torch::kFloat32));
+  at::Tensor raw = h->forward_raw(f32, H, W);
+  HeadOutput out = PostProcess(raw, config_);
+  out.raw = raw;
+  return out;
+}
+
+PairOutput Dust3rImpl::forward(const at::Tensor& img1, const at::Tensor& img2) {
+  Encoded e1, e2;
+  if (img1.sizes() == img2.sizes()) {
+    Encoded both = encode(torch::cat({img1, img2}, 0));
+    const int64_t B = img1.size(0);
+    e1 = Encoded{
+        both.tokens.slice(0, 0, B), both.positions.slice(0, 0, B), both.height, both.width, {}};
+    e2 = Encoded{both.tokens.slice(0, B), both.positions.slice(0, B), both.height, both.width, {}};
+  } else {
+    e1 = encode(img1);
+    e2 = encode(img2);
+  }
+  Decoded d = decode(e1, e2);
+  PairOutput out;
+  out.view1 = head(1, d.view1, e1.height, e1.width);
+  out.view2 = head(2, d.view2, e2.height, e2.width);
+  return out;
+}
+
+ParameterCounts CountParameters(nn::Module& module) {
+  ParameterCounts counts;
+  std::set<const void*> seen;
+  for (const auto& item : module.named_parameters(true)) {
+    const at::Tensor& t = item.value();
+    if (!seen.insert(t.data_ptr()).second) continue;
+    const std::string& name = item.key();
+    const int64_t n = t.numel();
+    if (name.rfind("patch_embed.", 0) == 0)
+      counts.patch_embed += n;
+    else if (name.rfind("enc_", 0) == 0)
+      counts.encoder += n;
+    else if (name.rfind("dec", 0) == 0)
+      counts.decoder += n;
+    else if (name.rfind("downstream_head1.", 0) == 0)
+      counts.head1 += n;
+    else if (name.rfind("downstream_head2.", 0) == 0)
+      counts.head2 += n;
+    else
+      counts.other += n;
+  }
+  return counts;
+}
+
+}  // namespace test3r::model

@@ -1,0 +1,154 @@
+#include "test3r/model/dust3r.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "test3r/io/safetensors.h"
+#include "test3r/model/weights.h"
+#include "test3r/util/testing.h"
+
+namespace test3r::model {
+namespace {
+
+// The parity bound for network outputs and intermediates, per tensor.
+void ExpectParity(const at::Tensor& ours_in, const at::Tensor& ref_in, const std::string& what) {
+  at::Tensor ours = ours_in.to(torch::kFloat64).reshape(ref_in.sizes());
+  at::Tensor ref = ref_in.to(torch::kFloat64);
+  ASSERT_EQ(ours_in.numel(), ref_in.numel()) << what;
+  const double max_ref = ref.abs().max().item<double>();
+  const double max_err = (ours - ref).abs().max().item<double>();
+  const double bound = 1e-4 * max_ref + 1e-5;
+  EXPECT_LE(max_err, bound) << what << ": max|ours-ref| = " << max_err
+                            << ", max|ref| = " << max_ref;
+  ::testing::Test::RecordProperty(what, std::to_string(max_err / max_ref));
+}
+
+class ModelParity : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override { torch::set_num_threads(2); }
+};
+
+TEST_P(ModelParity, PairsMatchUpstream) {
+  TEST3R_REQUIRE_FIXTURES();
+  const std::string dir = testing::FixturesDir() + "/" + GetParam();
+  Dust3r model = LoadModel(dir);
+  const io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
+  torch::NoGradGuard no_grad;
+  int cases = 0;
+  for (const std::string c : {"case_a", "case_b", "case_c"}) {
+    if (!pairs.has(c + ".img1")) continue;
+    ++cases;
+    PairOutput out = model->forward(pairs.at(c + ".img1"), pairs.at(c + ".img2"));
+    ExpectParity(out.view1.pts3d, pairs.at(c + ".pts3d_1"), c + ".pts3d_1");
+    ExpectParity(out.view1.conf, pairs.at(c + ".conf_1"), c + ".conf_1");
+    ExpectParity(out.view2.pts3d, pairs.at(c + ".pts3d_2"), c + ".pts3d_2");
+    ExpectParity(out.view2.conf, pairs.at(c + ".conf_2"), c + ".conf_2");
+  }
+  EXPECT_GE(cases, 2);
+}
+
+TEST_P(ModelParity, IntermediatesMatchUpstream) {
+  TEST3R_REQUIRE_FIXTURES();
+  const std::string dir = testing::FixturesDir() + "/" + GetParam();
+  Dust3r model = LoadModel(dir);
+  const io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
+  torch::NoGradGuard no_grad;
+  const std::string c = "case_a.";
+  // Upstream encodes both images as one batch of two.
+  Encoded both = model->encode(torch::cat({pairs.at(c + "img1"), pairs.at(c + "img2")}), true);
+  ExpectParity(both.patch_embed.slice(0, 0, 1), pairs.at(c + "patch_embed1"), "patch_embed1");
+  if (pairs.has(c + "pos1"))
+    ExpectParity(both.positions.slice(0, 0, 1), pairs.at(c + "pos1"), "pos1");
+  Encoded e1{
+      both.tokens.slice(0, 0, 1), both.positions.slice(0, 0, 1), both.height, both.width, {}};
+  Encoded e2{both.tokens.slice(0, 1), both.positions.slice(0, 1), both.height, both.width, {}};
+  ExpectParity(e1.tokens, pairs.at(c + "enc1"), "enc1");
+  ExpectParity(e2.tokens, pairs.at(c + "enc2"), "enc2");
+  Decoded d = model->decode(e1, e2);
+  ExpectParity(model->decoder_embed(e1.tokens), pairs.at(c + "decoder_embed1"), "decoder_embed1");
+  ExpectParity(model->decoder_embed(e2.tokens), pairs.at(c + "decoder_embed2"), "decoder_embed2");
+  const int depth = model->config().dec_depth;
+  for (int k = 0; k + 1 < depth; ++k) {
+    const std::string b = std::to_string(k);
+    if (!pairs.has(c + "dec1_block" + b)) continue;
+    ExpectParity(d.view1[k + 1], pairs.at(c + "dec1_block" + b), "dec1_block" + b);
+    ExpectParity(d.view2[k + 1], pairs.at(c + "dec2_block" + b), "dec2_block" + b);
+  }
+  ExpectParity(d.view1.back(), pairs.at(c + "dec1_last"), "dec1_last");
+  ExpectParity(d.view2.back(), pairs.at(c + "dec2_last"), "dec2_last");
+  HeadOutput h1 = model->head(1, d.view1, e1.height, e1.width);
+  HeadOutput h2 = model->head(2, d.view2, e2.height, e2.width);
+  if (model->config().is_dpt()) {
+    ExpectParity(h1.raw, pairs.at(c + "head1_raw"), "head1_raw");
+    ExpectParity(h2.raw, pairs.at(c + "head2_raw"), "head2_raw");
+  } else {  // the fixture holds the linear projection before pixel_shuffle
+    auto proj = [](const std::shared_ptr<HeadImpl>& head, const LayerTokens& t) {
+      return std::dynamic_pointer_cast<LinearHeadImpl>(head)->proj(t.back());
+    };
+    ExpectParity(proj(model->downstream_head1, d.view1), pairs.at(c + "head1_raw"), "head1_raw");
+    ExpectParity(proj(model->downstream_head2, d.view2), pairs.at(c + "head2_raw"), "head2_raw");
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Fixtures, ModelParity, ::testing::Values("model_small", "model_linear"));
+
+TEST(ModelLoading, PthCheckpointGivesTheSameOutputs) {
+  TEST3R_REQUIRE_FIXTURES();
+  torch::set_num_threads(2);
+  const std::string dir = testing::FixturesDir() + "/model_small";
+  Dust3r from_pth = LoadModel(dir + "/checkpoint.pth");
+  Dust3r from_st = LoadModel(dir);
+  EXPECT_FALSE(from_pth->config().landscape_only);
+  EXPECT_EQ(from_pth->config().patch_embed_cls, "PatchEmbedDust3R");
+  const io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
+  torch::NoGradGuard no_grad;
+  PairOutput a = from_pth->forward(pairs.at("case_b.img1"), pairs.at("case_b.img2"));
+  PairOutput b = from_st->forward(pairs.at("case_b.img1"), pairs.at("case_b.img2"));
+  EXPECT_TRUE(torch::equal(a.view1.pts3d, b.view1.pts3d));
+  EXPECT_TRUE(torch::equal(a.view2.conf, b.view2.conf));
+  ExpectParity(a.view2.pts3d, pairs.at("case_b.pts3d_2"), "pth case_b.pts3d_2");
+}
+
+TEST(ModelLoading, InfersFixtureDptDimsWithoutTheExtraKey) {
+  TEST3R_REQUIRE_FIXTURES();
+  Checkpoint ck = ReadCheckpoint(testing::FixturesDir() + "/model_small/model.safetensors");
+  EXPECT_EQ(ck.config.dpt.feature_dim, 32);
+  EXPECT_EQ(ck.config.dpt.last_dim, 16);
+  EXPECT_EQ(ck.config.dpt.layer_dims, (std::array<int, 4>{16, 32, 64, 128}));
+  EXPECT_EQ(ck.config.dpt.hooks, (std::array<int, 4>{0, 6, 9, 12}));
+  EXPECT_EQ(ck.dtype, "F32");
+}
+
+ModelConfig Dust3rLarge512Dpt() {
+  nlohmann::json j = {{"output_mode", "pts3d"}, {"head_type", "dpt"},     {"enc_embed_dim", 1024},
+                      {"enc_depth", 24},        {"enc_num_heads", 16},    {"dec_embed_dim", 768},
+                      {"dec_depth", 12},        {"dec_num_heads", 12},    {"img_size", {512, 512}},
+                      {"pos_embed", "RoPE100"}, {"landscape_only", false}};
+  return ModelConfig::FromJson(j, "test");
+}
+
+TEST(ModelArchitecture, FullSizeDptHasThePapersParameterCount) {
+  Dust3r model(Dust3rLarge512Dpt());
+  const ParameterCounts counts = CountParameters(*model);
+  EXPECT_NEAR(counts.total() / 1e6, 571.17, 0.1);
+}
+
+TEST(ModelArchitecture, PortraitAndMixedSizesRunUntransposed) {
+  ModelConfig c = ModelConfig::FromJson({{"enc_embed_dim", 32},
+                                         {"enc_depth", 1},
+                                         {"enc_num_heads", 2},
+                                         {"dec_embed_dim", 16},
+                                         {"dec_depth", 2},
+                                         {"dec_num_heads", 2},
+                                         {"pos_embed", "RoPE100"}},
+                                        "test");
+  Dust3r model = RandomModel(c, 1);
+  torch::NoGradGuard no_grad;
+  PairOutput out = model->forward(torch::rand({1, 3, 64, 32}), torch::rand({1, 3, 32, 48}));
+  EXPECT_EQ(out.view1.pts3d.sizes(), (std::vector<int64_t>{1, 64, 32, 3}));
+  EXPECT_EQ(out.view2.pts3d.sizes(), (std::vector<int64_t>{1, 32, 48, 3}));
+  EXPECT_GE(out.view2.conf.min().item<float>(), 1.0f);
+}
+
+}  // namespace
+}  // namespace test3r::model

@@ -1,0 +1,47 @@
+#include "test3r/model/flops.h"
+
+namespace test3r::model {
+
+double EncoderFlops(const ModelConfig& c, int64_t H, int64_t W) {
+  const double n = static_cast<double>(H / c.patch_size) * static_cast<double>(W / c.patch_size);
+  const double d = c.enc_embed_dim, m = c.enc_mlp_dim(), p = c.patch_size;
+  const double embed = 2 * n * 3 * p * p * d;
+  const double block = 2 * n * d * 3 * d + 4 * n * n * d + 2 * n * d * d + 4 * n * d * m;
+  return embed + c.enc_depth * block;
+}
+
+double DecoderFlops(const ModelConfig& c, int64_t H, int64_t W) {
+  const double n = static_cast<double>(H / c.patch_size) * static_cast<double>(W / c.patch_size);
+  const double e = c.enc_embed_dim, d = c.dec_embed_dim, m = c.dec_mlp_dim();
+  const double self_attn = 2 * n * d * 3 * d + 4 * n * n * d + 2 * n * d * d;
+  const double cross_attn = 2 * n * d * d * 4 + 4 * n * n * d;
+  const double block = self_attn + cross_attn + 4 * n * d * m;
+  return 2 * (2 * n * e * d + c.dec_depth * block);
+}
+
+double HeadFlops(const ModelConfig& c, int64_t H, int64_t W) {
+  const double h = static_cast<double>(H / c.patch_size), w = static_cast<double>(W / c.patch_size);
+  const double channels = 3 + (c.has_conf() ? 1 : 0);
+  if (!c.is_dpt()) return 2 * h * w * c.dec_embed_dim * channels * c.patch_size * c.patch_size;
+  const auto& ld = c.dpt.layer_dims;
+  const auto& dt = c.dpt.dim_tokens;
+  const double f = c.dpt.feature_dim, last = c.dpt.last_dim;
+  const double hw = h * w,
+               hw4 = ((static_cast<int64_t>(h) + 1) / 2) * ((static_cast<int64_t>(w) + 1) / 2);
+  double flops = 0;
+  // act_postprocess: 1x1 projections, transposed convs, the stride-2 3x3.
+  flops += 2 * hw * (dt[0] * ld[0] + dt[1] * ld[1] + dt[2] * ld[2] + dt[3] * ld[3]);
+  flops += 2 * hw * ld[0] * ld[0] * 16 + 2 * hw * ld[1] * ld[1] * 4 + 2 * hw4 * ld[3] * ld[3] * 9;
+  // layer_rn 3x3 convs at 4x, 2x, 1x, 1/2x the token grid.
+  flops += 2 * 9 * f * (16 * hw * ld[0] + 4 * hw * ld[1] + hw * ld[2] + hw4 * ld[3]);
+  // Fusion blocks: residual units (two 3x3 convs each) and the 1x1 after the 2x upsampling.
+  const double rcu = 2 * 2 * 9 * f * f;
+  flops += hw4 * rcu + 4 * hw4 * 2 * f * f;
+  for (double r : {hw, 4 * hw, 16 * hw}) flops += 2 * r * rcu + 4 * r * 2 * f * f;
+  // Output head at 8x then 16x.
+  const double r8 = 64 * hw, r16 = 256 * hw;
+  flops += 2 * 9 * r8 * f * (f / 2) + 2 * 9 * r16 * (f / 2) * last + 2 * r16 * last * channels;
+  return flops;
+}
+
+}  // namespace test3r::model
