@@ -1,0 +1,198 @@
+// End-to-end checks of the test3r command line: bad input gives one line naming the file or value,
+// a non-zero exit, and no half-written output.
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "test3r/io/npy.h"
+#include "test3r/io/safetensors.h"
+#include "test3r/model/weights.h"
+#include "test3r/util/fs.h"
+#include "test3r/util/testing.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int rc = 0;
+  std::string out, err;
+};
+
+Result RunCli(const std::string& args) {
+  const std::string dir = test3r::testing::MakeTempDir("t3cli");
+  const std::string out = dir + "/out", err = dir + "/err";
+  const std::string cmd = std::string(TEST3R_CLI_PATH) + " " + args + " >" + out + " 2>" + err;
+  const int status = std::system(cmd.c_str());
+  Result r;
+  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = test3r::ReadFile(out);
+  r.err = test3r::ReadFile(err);
+  fs::remove_all(dir);
+  return r;
+}
+
+std::string SmallConfig() {
+  return std::string(std::getenv("TEST3R_SOURCE_DIR")) + "/configs/small_random.json";
+}
+
+void ExpectOneLineError(const Result& r, const std::string& fragment) {
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find(fragment), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+class CliWeights : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test3r::testing::MakeTempDir("t3w");
+    auto model = test3r::model::RandomModel(test3r::model::ReadConfigFile(SmallConfig()));
+    test3r::model::SaveModel(model, dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string weights() const { return dir_ + "/model.safetensors"; }
+  void Overwrite(const std::string& bytes) { test3r::WriteFileAtomic(weights(), bytes); }
+  std::string dir_;
+};
+
+TEST_F(CliWeights, InspectPrintsTheArchitecture) {
+  Result r = RunCli("inspect --weights " + dir_);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("encoder ViT 192d x 4"), std::string::npos) << r.out;
+}
+
+TEST_F(CliWeights, TruncatedFile) {
+  std::string bytes = test3r::ReadFile(weights());
+  Overwrite(bytes.substr(0, bytes.size() / 2));
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), weights());
+}
+
+TEST_F(CliWeights, HeaderLengthPastEnd) {
+  std::string bytes = test3r::ReadFile(weights());
+  bytes[5] = 0x7f;
+  Overwrite(bytes);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "runs past the end of the file");
+}
+
+TEST_F(CliWeights, GarbageHeaderJson) {
+  std::string bytes = test3r::ReadFile(weights());
+  bytes[8] = '#';
+  Overwrite(bytes);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "not valid JSON");
+}
+
+TEST_F(CliWeights, WrongDtype) {
+  std::string bytes = test3r::ReadFile(weights());
+  const size_t pos = bytes.find("\"F32\"");
+  bytes.replace(pos, 5, "\"I32\"");
+  Overwrite(bytes);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "unsupported dtype \"I32\"");
+}
+
+TEST_F(CliWeights, ShapeOffsetMismatch) {
+  auto file = test3r::io::LoadSafetensors(weights());
+  std::map<std::string, at::Tensor> tensors(file.tensors.begin(), file.tensors.end());
+  for (auto& [k, v] : tensors) v = v.clone();
+  tensors["enc_norm.bias"] = torch::zeros({7});
+  test3r::io::SaveSafetensors(weights(), tensors);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "enc_norm.bias [7]");
+  std::string bytes = test3r::ReadFile(weights());
+  const size_t pos = bytes.find("[7]");
+  bytes.replace(pos, 3, "[9]");
+  Overwrite(bytes);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_),
+                     "'enc_norm.bias' holds 28 bytes but its shape and dtype need 36");
+}
+
+TEST_F(CliWeights, MissingAndUnexpectedTensors) {
+  auto file = test3r::io::LoadSafetensors(weights());
+  std::map<std::string, at::Tensor> tensors;
+  for (auto& [k, v] : file.tensors) tensors.emplace(k, v.clone());
+  tensors.erase("dec_norm.weight");
+  test3r::io::SaveSafetensors(weights(), tensors);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "missing tensors: dec_norm.weight");
+  tensors["dec_norm.weight"] = torch::ones({128});
+  tensors["prompts"] = torch::zeros({4, 2, 192});
+  test3r::io::SaveSafetensors(weights(), tensors);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), "unexpected tensors: prompts");
+}
+
+TEST_F(CliWeights, GarbageConfig) {
+  test3r::WriteFileAtomic(dir_ + "/config.json", "{\"enc_depth\": [");
+  ExpectOneLineError(RunCli("inspect --weights " + dir_), dir_ + "/config.json");
+}
+
+TEST(Cli, MissingWeights) {
+  ExpectOneLineError(RunCli("inspect --weights /no/such/model"), "/no/such/model");
+}
+
+class CliInfer : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test3r::testing::MakeTempDir("t3infer");
+    ASSERT_EQ(RunCli("sample-images --out " + dir_ + "/img").rc, 0);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Images() const { return dir_ + "/img/view1.png " + dir_ + "/img/view2.png"; }
+  std::string dir_;
+};
+
+TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
+  Result r = RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --out " + dir_ +
+                    "/out --threads 2");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("encoder"), std::string::npos);
+  at::Tensor pts = test3r::io::LoadNpy(dir_ + "/out/pts3d_2.npy");
+  at::Tensor conf = test3r::io::LoadNpy(dir_ + "/out/conf_1.npy");
+  EXPECT_EQ(pts.sizes(), (std::vector<int64_t>{384, 512, 3}));
+  EXPECT_EQ(conf.sizes(), (std::vector<int64_t>{384, 512}));
+  EXPECT_GE(conf.min().item<float>(), 1.0f);
+  EXPECT_TRUE(fs::exists(dir_ + "/out/preview.ply"));
+
+  Result small = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                        " --size 224 --out " + dir_ + "/o224");
+  ASSERT_EQ(small.rc, 0) << small.err;
+  EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/o224/pts3d_1.npy").sizes(),
+            (std::vector<int64_t>{224, 224, 3}));
+}
+
+TEST_F(CliInfer, BadInputsFailCleanly) {
+  const std::string out = dir_ + "/bad";
+  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + dir_ +
+                            "/img/view1.png " + dir_ + "/img/missing.jpg --out " + out),
+                     "missing.jpg");
+  EXPECT_FALSE(fs::exists(out + "/pts3d_1.npy"));
+  test3r::WriteFileAtomic(dir_ + "/garbage.png", "not an image");
+  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + dir_ + "/garbage.png " +
+                            dir_ + "/img/view2.png --out " + out),
+                     "garbage.png");
+  ExpectOneLineError(
+      RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --size 300 --out " + out),
+      "--size 300");
+  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                            " --dtype fp16 --out " + out),
+                     "fp16 is not available on CPU");
+  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                            " --device tpu --out " + out),
+                     "--device tpu");
+  EXPECT_FALSE(fs::exists(out + "/pts3d_1.npy"));
+}
+
+TEST_F(CliInfer, Bf16RunsCloseToFp32) {
+  ASSERT_EQ(RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --size 224 --out " +
+                   dir_ + "/f32")
+                .rc,
+            0);
+  Result r = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                    " --size 224 --dtype bf16 --out " + dir_ + "/bf16");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  at::Tensor a = test3r::io::LoadNpy(dir_ + "/f32/pts3d_1.npy");
+  at::Tensor b = test3r::io::LoadNpy(dir_ + "/bf16/pts3d_1.npy");
+  EXPECT_LT((a - b).abs().max().item<float>(), 0.1f * a.abs().max().item<float>());
+}
+
+}  // namespace

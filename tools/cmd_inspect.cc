@@ -1,0 +1,62 @@
+#include <iomanip>
+#include <iostream>
+
+#include "commands.h"
+#include "common.h"
+#include "test3r/model/weights.h"
+
+namespace test3r::cli {
+
+namespace {
+
+std::string Millions(int64_t n) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << n / 1e6 << "M";
+  return s.str();
+}
+
+struct InspectArgs {
+  ModelSource source;
+};
+
+void RunInspect(const InspectArgs& a) {
+  model::ModelConfig config;
+  std::string dtype = "F32 (random init)";
+  model::Dust3r net{nullptr};
+  if (!a.source.weights.empty()) {
+    model::Checkpoint ck = model::ReadCheckpoint(a.source.weights);
+    config = ck.config;
+    dtype = ck.dtype;
+    std::cout << "weights:      " << ck.weights_path << "\n";
+    net = model::BuildModel(ck);
+  } else {
+    net = MakeModel(a.source);
+    config = net->config();
+  }
+  const model::ParameterCounts c = model::CountParameters(*net);
+  std::cout << "architecture: " << config.Summary() << "\n"
+            << "depth mode:   " << config.depth_mode.mode
+            << ", conf mode: " << (config.conf_mode ? config.conf_mode->mode : "none") << "\n"
+            << "dtype:        " << dtype << "\n"
+            << "parameters (aliased tensors counted once):\n"
+            << "  patch embed " << std::setw(10) << Millions(c.patch_embed) << "\n"
+            << "  encoder     " << std::setw(10) << Millions(c.encoder) << "\n"
+            << "  decoders    " << std::setw(10) << Millions(c.decoder) << "\n"
+            << "  head 1      " << std::setw(10) << Millions(c.head1) << "\n"
+            << "  head 2      " << std::setw(10) << Millions(c.head2) << "\n"
+            << "  other       " << std::setw(10) << Millions(c.other) << "  (mask token)\n"
+            << "  total       " << std::setw(10) << Millions(c.total()) << "  (" << c.total()
+            << ")\n";
+}
+
+}  // namespace
+
+void RegisterInspect(CLI::App& app) {
+  auto args = std::make_shared<InspectArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "inspect", "print a checkpoint's architecture, parameter counts and dtype");
+  AddModelFlags(*cmd, &args->source);
+  cmd->callback([args] { RunInspect(*args); });
+}
+
+}  // namespace test3r::cli
