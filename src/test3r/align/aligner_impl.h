@@ -1,0 +1,82 @@
+#pragma once
+
+// Private state of GlobalAligner, shared by global_aligner.cc (optimiser) and init.cc
+// (initialisation). Not part of the public API.
+
+#include <ATen/core/Tensor.h>
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "test3r/align/geometry.h"
+#include "test3r/align/global_aligner.h"
+
+namespace test3r::align {
+
+struct GlobalAligner::Impl {
+  GlobalAlignOptions opt;
+  int n = 0;  // images
+  int num_edges = 0;
+  std::vector<Edge> edges;
+  std::vector<std::pair<int64_t, int64_t>> shapes;  // (H, W)
+  int64_t max_area = 0;
+  at::TensorOptions fopt;  // float32 on the predictions' device
+
+  // Inputs, per edge, float32 on the device.
+  std::vector<at::Tensor> pred_i, pred_j, conf_i, conf_j;
+  std::vector<at::Tensor> im_conf;  // per image [H, W]
+  std::vector<double> edge_scores;  // mean(conf_i) * mean(conf_j), as upstream's edge_conf
+
+  // Constant stacks (zero padded to max_area).
+  at::Tensor stacked_pred_i, stacked_pred_j;  // [E, A, 3]
+  at::Tensor weight_i, weight_j;              // [E, A]
+  at::Tensor grid;                            // [n, A, 2]
+  at::Tensor pp0;                             // [n, 2] = (W/2, H/2)
+  at::Tensor ei, ej;                          // [E] int64
+  double total_area_i = 0, total_area_j = 0;
+
+  bool norm_pw_scale = true;
+  bool poses_known = false, focals_known = false, pp_known = false;
+  bool adaptors_active = false;  // false: the adaptors are exactly 1 and are skipped
+
+  // Raw parameters.
+  at::Tensor pw_poses, pw_adaptors, im_poses, im_depthmaps, im_focals, im_pp;
+
+  struct AdamState {
+    at::Tensor exp_avg, exp_avg_sq;
+    int64_t step = 0;
+  };
+  std::map<std::string, AdamState> adam;
+  std::vector<double> loss_curve;
+
+  at::Tensor& Param(const std::string& name);
+  const at::Tensor& Param(const std::string& name) const;
+  bool Trainable(const std::string& name) const;
+
+  // Forward pieces (differentiable).
+  at::Tensor FocalsRaw() const;           // [n, 1]
+  at::Tensor PrincipalPointsRaw() const;  // [n, 2]
+  at::Tensor WorldPts() const;            // [n, A, 3]
+  at::Tensor PwScale() const;             // [E]
+  at::Tensor Adaptors() const;            // [E, 3]
+  at::Tensor Loss() const;
+
+  // Setters used by the initialisations (no grad), as upstream's _set_pose / _set_depthmap /
+  // _set_focal; they are ignored for known (frozen) quantities unless force.
+  void SetPwPose(int e, const Similarity& sim);
+  void SetImPose(int i, const at::Tensor& cam_to_world);
+  void SetDepthmap(int i, const at::Tensor& depth);
+  void SetFocal(int i, double focal);
+
+  // The camera seeing pts3d (the view's points in some frame), as upstream fast_pnp: options.pnp,
+  // else the stand-in registering own_pts (the view in its own camera frame) onto pts3d.
+  std::optional<PnpResult> SolvePnp(const at::Tensor& pts3d, const at::Tensor& mask,
+                                    std::optional<double> focal, double cx, double cy,
+                                    const at::Tensor& own_pts, const at::Tensor& own_conf) const;
+  // The edge whose pred_i is view `view` in its own camera frame with the best score, or -1.
+  int BestOwnEdge(int view) const;
+};
+
+}  // namespace test3r::align

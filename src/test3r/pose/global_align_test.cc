@@ -1,0 +1,127 @@
+// The full global alignment (MST init with OpenCV's PnP + 300 Adam iterations) against upstream
+// on the ga_synthetic fixture, and against the synthetic ground truth.
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <cstdio>
+
+#include "test3r/align/geometry.h"
+#include "test3r/align/global_aligner.h"
+#include "test3r/align/test_support.h"
+#include "test3r/io/safetensors.h"
+#include "test3r/pose/pnp.h"
+#include "test3r/util/testing.h"
+
+namespace test3r::pose {
+namespace {
+
+using namespace test3r::align;           // NOLINT
+using namespace test3r::align::testing;  // NOLINT
+
+class GaPipeline : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    at::set_num_threads(1);
+    if (!test3r::testing::FixturesDir().empty())
+      file_ = new io::TensorFile(io::LoadSafetensors(GaFixturePath()));
+  }
+  static void TearDownTestSuite() {
+    delete file_;
+    file_ = nullptr;
+  }
+  void SetUp() override { TEST3R_REQUIRE_FIXTURES(); }
+  static const io::TensorFile& f() { return *file_; }
+  static io::TensorFile* file_;
+};
+io::TensorFile* GaPipeline::file_ = nullptr;
+
+GlobalAlignOptions Options(const std::string& schedule) {
+  GlobalAlignOptions opt;
+  opt.schedule = schedule;
+  opt.pnp = OpenCvPnpSolver();
+  return opt;
+}
+
+TEST_F(GaPipeline, MstInitMatchesUpstream) {
+  GlobalAligner ga(GaInputs(f()), Options("cosine"));
+  const MstResult mst = ga.InitMst();
+  EXPECT_EQ(mst.posed_by_pnp, (std::vector<bool>{true, false, false, false}));
+  const double mst_pose_err = MaxAbsDiff(mst.poses, f().at("cosine.mst.im_poses"));
+  const double pose_err = MaxAbsDiff(ga.ImPoses(), f().at("cosine.init.im_poses"));
+  const double focal_err = MaxRelDiff(ga.Focals(), f().at("cosine.init.focals"));
+  const double depth_err =
+      MaxRelDiff(torch::stack(ga.Depthmaps()), f().at("cosine.init.depthmaps"));
+  const double loss = ga.Loss().item<double>();
+  const double loss_err = std::abs(loss / f().at("cosine.init.loss").item<double>() - 1);
+  const double pw_err = MaxAbsDiff(ga.PwPoses(), f().at("cosine.init.pw_poses"));
+  std::printf(
+      "MST init: mst pose err %.2e, pose err %.2e (tol 1e-4 abs), focal rel %.2e, depth "
+      "rel %.2e, loss rel %.2e (tol 1e-4), pw pose err %.2e\n",
+      mst_pose_err, pose_err, focal_err, depth_err, loss_err, pw_err);
+  EXPECT_LE(mst_pose_err, 1e-4);
+  EXPECT_LE(pose_err, 1e-4);
+  EXPECT_LE(focal_err, 1e-4);
+  EXPECT_LE(depth_err, 1e-4);
+  EXPECT_LE(loss_err, 1e-4);
+  EXPECT_LE(pw_err, 1e-4);
+}
+
+TEST_F(GaPipeline, FullAlignmentMatchesUpstreamAndGroundTruth) {
+  const at::Tensor gt = f().at("gt.poses");
+  const double gt_extent = Extent(f().at("gt.pts3d_world"));
+  for (const std::string run : {"cosine", "linear"}) {
+    const auto start = std::chrono::steady_clock::now();
+    const Scene scene = GlobalAlign(GaInputs(f()), Options(run));
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double extent = Extent(f().at(run + ".final.pts3d"));
+    const CameraErrors err = CompareCameras(scene.poses_c2w, f().at(run + ".final.im_poses"));
+    const double focal_err = MaxRelDiff(scene.focals, f().at(run + ".final.focals"));
+    const double ref_loss = f().at(run + ".final_loss_returned").item<double>();
+    const double loss_err = std::abs(scene.final_loss / ref_loss - 1);
+    const CameraErrors gt_err = CompareCamerasSim3(scene.poses_c2w, gt);
+    std::printf(
+        "%s full GA (%.2f s incl. init): centre err %.2e of extent (tol 5e-3), rot %.4f "
+        "deg (tol 0.3), focal rel %.2e (tol 5e-3), loss %.8g vs %.8g rel %.2e (tol 1e-2); "
+        "vs GT after Sim3: centre %.2e of extent (tol 2e-2), rot %.3f deg (tol 1)\n",
+        run.c_str(), secs, err.max_center / extent, err.max_rot_deg, focal_err, scene.final_loss,
+        ref_loss, loss_err, gt_err.max_center / gt_extent, gt_err.max_rot_deg);
+    EXPECT_LE(err.max_center, 5e-3 * extent) << run;
+    EXPECT_LE(err.max_rot_deg, 0.3) << run;
+    EXPECT_LE(focal_err, 5e-3) << run;
+    EXPECT_LE(loss_err, 0.01) << run;
+    EXPECT_LE(gt_err.max_center, 0.02 * gt_extent) << run;
+    EXPECT_LE(gt_err.max_rot_deg, 1.0) << run;
+    // GT focal is 60.
+    EXPECT_NEAR(scene.focals.mean().item<double>() / f().at("gt.focal").item<double>(), 1.0, 0.01);
+  }
+}
+
+TEST_F(GaPipeline, PnpRecoversAKnownCamera) {
+  // GT world points of view 1 seen by GT camera 1: PnP must return that camera.
+  const at::Tensor pts = f().at("gt.pts3d_world")[1];
+  align::PnpProblem problem;
+  problem.pts3d = pts;
+  problem.mask = torch::ones({pts.size(0), pts.size(1)}, torch::kBool);
+  problem.focal = 60.0;
+  problem.cx = 32;
+  problem.cy = 24;
+  const auto res = SolvePnpRansac(problem);
+  ASSERT_TRUE(res.has_value());
+  EXPECT_LT(MaxAbsDiff(res->cam_to_world, f().at("gt.poses")[1]), 1e-3);
+  // Unknown focal: upstream's 21 tentative focals; 60 lies between two of them.
+  problem.focal.reset();
+  const auto guess = SolvePnpRansac(problem);
+  ASSERT_TRUE(guess.has_value());
+  EXPECT_GT(guess->focal, 30);
+  EXPECT_LT(guess->focal, 192);
+  // Fewer than 4 points: no solution.
+  problem.mask = torch::zeros({pts.size(0), pts.size(1)}, torch::kBool);
+  problem.mask[0][0] = true;
+  EXPECT_FALSE(SolvePnpRansac(problem).has_value());
+}
+
+}  // namespace
+}  // namespace test3r::pose
