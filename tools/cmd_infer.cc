@@ -22,6 +22,7 @@ struct InferArgs {
   std::vector<std::string> images;
   std::string out;
   int size = 512;
+  std::string load_prompts;
 };
 
 void AppendPoints(const at::Tensor& pts, const at::Tensor& conf, const at::Tensor& rgb,
@@ -50,6 +51,7 @@ void RunInfer(const InferArgs& a) {
   timer.Start("load model");
   model::Dust3r net = MakeModel(a.source);
   model::PlaceModel(net, a.runtime);
+  LoadPromptsInto(net, a.load_prompts);
   timer.Start("load images");
   image::Image im1 = image::LoadImage(a.images[0], a.size);
   image::Image im2 = image::LoadImage(a.images[1], a.size);

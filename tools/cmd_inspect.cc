@@ -17,6 +17,7 @@ std::string Millions(int64_t n) {
 
 struct InspectArgs {
   ModelSource source;
+  int64_t prompt_length = ttt::TuneOptions().prompt_length;
 };
 
 void RunInspect(const InspectArgs& a) {
@@ -56,6 +57,9 @@ void RegisterInspect(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "inspect", "print a checkpoint's architecture, parameter counts and dtype");
   AddModelFlags(*cmd, &args->source);
+  cmd->add_option("--prompt-length", args->prompt_length,
+                  "prompt tokens per layer shown in the count")
+      ->capture_default_str();
   cmd->callback([args] { RunInspect(*args); });
 }
 

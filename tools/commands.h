@@ -9,12 +9,14 @@ void RegisterInspect(CLI::App& app);
 void RegisterInfer(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterSampleImages(CLI::App& app);
+void RegisterTune(CLI::App& app);
 
 inline void RegisterCommands(CLI::App& app) {
   RegisterInspect(app);
   RegisterInfer(app);
   RegisterBench(app);
   RegisterSampleImages(app);
+  RegisterTune(app);
 }
 
 }  // namespace test3r::cli

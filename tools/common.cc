@@ -79,6 +79,12 @@ void StageTimer::Print() const {
             << FormatSeconds(sum) << "\n";
 }
 
+void LoadPromptsInto(model::Dust3r& net, const std::string& path) {
+  if (path.empty()) return;
+  const auto& c = net->config();
+  net->set_prompts(model::LoadPrompts(path, c.enc_depth, c.enc_embed_dim));
+}
+
 std::string FormatSeconds(double s) {
   std::ostringstream o;
   if (s < 1.0)

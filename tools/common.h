@@ -11,6 +11,7 @@
 
 #include "test3r/model/dust3r.h"
 #include "test3r/model/runtime.h"
+#include "test3r/ttt/tuner.h"
 
 namespace test3r::cli {
 
@@ -25,6 +26,21 @@ struct ModelSource {
 };
 void AddModelFlags(CLI::App& app, ModelSource* source, bool allow_random = true);
 model::Dust3r MakeModel(const ModelSource& source);
+
+// The Test3R options shared by tune, reconstruct and eval (defaults: ttt::TuneOptions).
+struct TuneFlags {
+  ttt::TuneOptions options;
+  bool shallow = false;
+  std::string order = "paper";
+};
+void AddTuneFlags(CLI::App& app, TuneFlags* flags);
+ttt::TuneOptions ResolveTuneFlags(const TuneFlags& flags);
+// Tunes with a progress bar and prints the per-epoch and before/after summary.
+ttt::TuneResult RunTuning(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                          const ttt::TuneOptions& o);
+
+// --load-prompts FILE: sets the model's prompts from a file written by tune / reconstruct.
+void LoadPromptsInto(model::Dust3r& net, const std::string& path);
 
 // Records named stage durations and prints them as a table.
 class StageTimer {

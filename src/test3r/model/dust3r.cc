@@ -62,11 +62,38 @@ Encoded Dust3rImpl::encode(const at::Tensor& images, bool keep_patch_embed) {
   at::Tensor x = patch_embed(images.to(patch_embed->proj->weight.scalar_type()));
   if (keep_patch_embed) out.patch_embed = x;
   out.positions = GridPositions(images.size(0), H / p, W / p, images.device());
+  if (prompts_.active()) {
+    out.tokens = EncodeWithPrompts(x, out.positions);
+    return out;
+  }
   const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
   RopeTables rope = MakeRopeTables(out.positions, head_dim, config_.rope_freq(), x.scalar_type());
   for (const auto& blk : *enc_blocks) x = blk->as<Block>()->forward(x, rope);
   out.tokens = enc_norm(x);
   return out;
+}
+
+at::Tensor Dust3rImpl::EncodeWithPrompts(const at::Tensor& patches, const at::Tensor& positions) {
+  const at::Tensor P = prompts_.tokens.to(patches.device(), patches.scalar_type());
+  const int64_t B = patches.size(0), Np = P.size(1), D = P.size(2);
+  const int64_t depth = config_.enc_depth;
+  const bool deep = prompts_.variant == PromptVariant::kDeep;
+  const bool official = prompts_.order == PromptOrder::kOfficial;
+  // Replaces the prompt slots (out of place, so autograd reaches every P[i]).
+  auto with_prompt = [&](const at::Tensor& x, int64_t i) {
+    return torch::cat({P[i].unsqueeze(0).expand({B, Np, D}), x.slice(1, Np)}, 1);
+  };
+  at::Tensor enc_pos =
+      torch::cat({torch::zeros({B, Np, 2}, positions.options()), positions + 1}, 1);
+  const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
+  RopeTables rope = MakeRopeTables(enc_pos, head_dim, config_.rope_freq(), patches.scalar_type());
+  at::Tensor x = torch::cat({P[0].unsqueeze(0).expand({B, Np, D}), patches}, 1);
+  for (int64_t i = 0; i < depth; ++i) {
+    if (deep && !official && i > 0) x = with_prompt(x, i);
+    x = enc_blocks[i]->as<Block>()->forward(x, rope);
+    if (deep && official && i > 0 && i < depth - 1) x = with_prompt(x, i);
+  }
+  return enc_norm(x).slice(1, Np);
 }
 
 Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {

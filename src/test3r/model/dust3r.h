@@ -18,6 +18,7 @@
 #include "test3r/model/blocks.h"
 #include "test3r/model/config.h"
 #include "test3r/model/heads.h"
+#include "test3r/model/prompts.h"
 
 namespace test3r::model {
 
@@ -59,6 +60,13 @@ class Dust3rImpl : public torch::nn::Module {
   PairOutput forward(const at::Tensor& img1, const at::Tensor& img2);
 
   const ModelConfig& config() const { return config_; }
+
+  // Test3R prompts used by encode(); not registered as parameters (never in checkpoints). Zero-
+  // length prompts leave the network exactly as without prompts.
+  void set_prompts(Prompts prompts) { prompts_ = std::move(prompts); }
+  void clear_prompts() { prompts_ = Prompts{}; }
+  const Prompts& prompts() const { return prompts_; }
+  Prompts& mutable_prompts() { return prompts_; }
   // Token grid positions (y, x) for an h x w token grid, [B, h*w, 2] int64.
   static at::Tensor GridPositions(int64_t batch, int64_t h, int64_t w, const at::Device& device);
 
@@ -73,7 +81,11 @@ class Dust3rImpl : public torch::nn::Module {
   std::shared_ptr<HeadImpl> downstream_head1, downstream_head2;
 
  private:
+  // Runs the encoder blocks with the prompt tokens in front of the patches.
+  at::Tensor EncodeWithPrompts(const at::Tensor& patches, const at::Tensor& positions);
+
   ModelConfig config_;
+  Prompts prompts_;
 };
 TORCH_MODULE(Dust3r);
 

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <iostream>
+
 #include "test3r/io/safetensors.h"
 #include "test3r/model/weights.h"
 #include "test3r/util/testing.h"
@@ -20,7 +22,7 @@ void ExpectParity(const at::Tensor& ours_in, const at::Tensor& ref_in, const std
   const double bound = 1e-4 * max_ref + 1e-5;
   EXPECT_LE(max_err, bound) << what << ": max|ours-ref| = " << max_err
                             << ", max|ref| = " << max_ref;
-  ::testing::Test::RecordProperty(what, std::to_string(max_err / max_ref));
+  std::cout << "[parity] " << what << ": max|ours-ref|/max|ref| = " << max_err / max_ref << "\n";
 }
 
 class ModelParity : public ::testing::TestWithParam<std::string> {

@@ -1,0 +1,137 @@
+#include "test3r/ttt/tuner.h"
+
+#include <torch/torch.h>
+
+#include "test3r/util/error.h"
+
+namespace test3r::ttt {
+
+double TuneOptions::DatasetLearningRate(const std::string& dataset) {
+  static const std::map<std::string, double> kRates = {
+      {"7scenes", 1e-5}, {"nrgbd", 8e-5}, {"dtu", 4e-5}, {"eth3d", 1e-5}};
+  auto it = kRates.find(dataset);
+  return it == kRates.end() ? 0.0 : it->second;
+}
+
+void FreezeWeights(model::Dust3r& model) {
+  for (auto& p : model->parameters(true)) p.set_requires_grad(false);
+}
+
+namespace {
+
+model::Encoded Slice(const model::Encoded& e, int64_t begin, int64_t end) {
+  return {e.tokens.slice(0, begin, end), e.positions.slice(0, begin, end), e.height, e.width, {}};
+}
+
+model::Encoded Cat(const model::Encoded& a, const model::Encoded& b) {
+  return {torch::cat({a.tokens, b.tokens}),
+          torch::cat({a.positions, b.positions}),
+          a.height,
+          a.width,
+          {}};
+}
+
+}  // namespace
+
+at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Tensor& src1,
+                       const at::Tensor& src2) {
+  const bool same_size = ref.sizes() == src1.sizes() && ref.sizes() == src2.sizes();
+  model::Encoded e_ref, e_src1, e_src2;
+  if (same_size) {  // one encoder batch of three: ref is encoded once
+    model::Encoded all = model->encode(torch::cat({ref, src1, src2}));
+    e_ref = Slice(all, 0, 1);
+    e_src1 = Slice(all, 1, 2);
+    e_src2 = Slice(all, 2, 3);
+  } else {
+    e_ref = model->encode(ref);
+    e_src1 = model->encode(src1);
+    e_src2 = model->encode(src2);
+  }
+  const int64_t H = e_ref.height, W = e_ref.width;
+  at::Tensor x1, x2;
+  if (e_src1.height == e_src2.height && e_src1.width == e_src2.width) {  // both pairs in one batch
+    model::Decoded d = model->decode(Cat(e_ref, e_ref), Cat(e_src1, e_src2));
+    at::Tensor pts = model->head(1, d.view1, H, W).pts3d;
+    x1 = pts[0];
+    x2 = pts[1];
+  } else {
+    x1 = model->head(1, model->decode(e_ref, e_src1).view1, H, W).pts3d[0];
+    x2 = model->head(1, model->decode(e_ref, e_src2).view1, H, W).pts3d[0];
+  }
+  return (x1 - x2).abs().mean();
+}
+
+double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& images,
+                       const std::vector<Triplet>& triplets) {
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  for (const auto& t : triplets) {
+    sum += TripletLoss(model, images[t.ref], images[t.src1], images[t.src2]).item<double>();
+  }
+  return triplets.empty() ? 0.0 : sum / static_cast<double>(triplets.size());
+}
+
+TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, const TuneOptions& o,
+                const TuneProgress& progress) {
+  if (o.epochs < 1) Fail("--epochs ", o.epochs, " must be >= 1");
+  if (o.accum < 1) Fail("--accum ", o.accum, " must be >= 1");
+  if (!(o.lr > 0)) Fail("--lr ", o.lr, " must be > 0");
+  FreezeWeights(model);
+  model->eval();
+  const auto& c = model->config();
+  const c10::Device device = model->enc_norm->weight.device();
+  model::Prompts prompts =
+      model::ZeroPrompts(c.enc_depth, c.enc_embed_dim, o.prompt_length, o.variant, o.order);
+  prompts.tokens = prompts.tokens.to(device).set_requires_grad(true);
+  model->set_prompts(prompts);
+
+  TuneResult result;
+  std::vector<Triplet> triplets = MakeTriplets(static_cast<int>(images.size()), o.triplets);
+  result.num_triplets = static_cast<int>(triplets.size());
+  if (o.report_consistency) result.consistency_before = MeanConsistency(model, images, triplets);
+  if (o.prompt_length == 0) {  // nothing to tune
+    result.prompts = prompts;
+    result.consistency_after = result.consistency_before;
+    return result;
+  }
+
+  torch::optim::AdamW optimizer({prompts.tokens}, torch::optim::AdamWOptions(o.lr)
+                                                      .betas({o.beta1, o.beta2})
+                                                      .weight_decay(o.weight_decay)
+                                                      .eps(o.eps));
+  const int total = o.epochs * result.num_triplets;
+  int done = 0;
+  for (int epoch = 0; epoch < o.epochs; ++epoch) {
+    ShuffleTriplets(&triplets, o.triplets.seed, epoch);
+    EpochSummary summary;
+    summary.epoch = epoch;
+    double sum = 0;
+    optimizer.zero_grad();
+    for (size_t k = 0; k < triplets.size(); ++k) {
+      const Triplet& t = triplets[k];
+      at::Tensor loss = TripletLoss(model, images[t.ref], images[t.src1], images[t.src2]);
+      (loss / static_cast<double>(o.accum)).backward();
+      const double value = loss.item<double>();
+      result.losses.push_back(value);
+      sum += value;
+      const bool group_end =
+          (k + 1) % static_cast<size_t>(o.accum) == 0 || k + 1 == triplets.size();
+      if (group_end) {  // a trailing partial group also takes a step
+        optimizer.step();
+        optimizer.zero_grad();
+        ++summary.steps;
+      }
+      ++done;
+      if (progress) progress(done, total, sum / static_cast<double>(k + 1));
+    }
+    summary.mean_loss = sum / static_cast<double>(triplets.size());
+    result.epochs.push_back(summary);
+  }
+  prompts.tokens = prompts.tokens.detach();
+  model->set_prompts(prompts);
+  result.prompts = prompts;
+  if (o.report_consistency) result.consistency_after = MeanConsistency(model, images, triplets);
+  return result;
+}
+
+}  // namespace test3r::ttt

@@ -1,0 +1,71 @@
+#pragma once
+
+// Test3R test-time training: tune the prompts of a frozen DUSt3R so that the pointmaps of a
+// reference view predicted with two different source views agree (L1), with AdamW.
+
+#include <ATen/core/Tensor.h>
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "test3r/model/dust3r.h"
+#include "test3r/model/prompts.h"
+#include "test3r/ttt/triplets.h"
+
+namespace test3r::ttt {
+
+struct TuneOptions {
+  // Defaults of the paper and of the official evaluation script.
+  int64_t prompt_length = 32;
+  model::PromptVariant variant = model::PromptVariant::kDeep;
+  model::PromptOrder order = model::PromptOrder::kPaper;
+  double lr = 1e-5;
+  int epochs = 1;
+  int accum = 2;  // triplets per optimiser step; the loss is divided by it, as upstream
+  double beta1 = 0.9, beta2 = 0.95, weight_decay = 0.0, eps = 1e-8;
+  TripletOptions triplets;
+  bool report_consistency = true;  // mean loss over the triplet set before and after tuning
+
+  // The paper's per-dataset learning rates (appendix); 0 for an unknown name.
+  static double DatasetLearningRate(const std::string& dataset);
+};
+
+struct EpochSummary {
+  int epoch = 0;
+  double mean_loss = 0;  // running mean of the training losses during the epoch
+  int steps = 0;
+};
+
+struct TuneResult {
+  model::Prompts prompts;
+  std::vector<EpochSummary> epochs;
+  std::vector<double> losses;      // every triplet's training loss, in order
+  double consistency_before = -1;  // mean |X1 - X2| over the triplet set (if reported)
+  double consistency_after = -1;
+  int num_triplets = 0;
+};
+
+// (triplets done, total, running loss)
+using TuneProgress = std::function<void(int, int, double)>;
+
+// images: one [1,3,H,W] tensor per view (already on the model's device). Fresh zero prompts and a
+// fresh optimiser for every call (i.e. per scene). The model's own weights are frozen
+// (requires_grad false) and are never given gradients. On return the model holds the tuned prompts.
+TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images,
+                const TuneOptions& options, const TuneProgress& progress = {});
+
+// The consistency loss of one triplet, as a differentiable scalar: ref is encoded once and used for
+// both pairs, the two pairs run as one batch where shapes allow, and only head 1 runs.
+at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Tensor& src1,
+                       const at::Tensor& src2);
+
+// Mean consistency loss over the triplets, without gradients.
+double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& images,
+                       const std::vector<Triplet>& triplets);
+
+// Sets requires_grad false on every network weight.
+void FreezeWeights(model::Dust3r& model);
+
+}  // namespace test3r::ttt
