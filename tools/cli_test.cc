@@ -63,6 +63,7 @@ TEST_F(CliWeights, InspectPrintsTheArchitecture) {
   Result r = RunCli("inspect --weights " + dir_);
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("encoder ViT 192d x 4"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("(24576)"), std::string::npos) << r.out;
 }
 
 TEST_F(CliWeights, TruncatedFile) {
@@ -193,6 +194,28 @@ TEST_F(CliInfer, Bf16RunsCloseToFp32) {
   at::Tensor a = test3r::io::LoadNpy(dir_ + "/f32/pts3d_1.npy");
   at::Tensor b = test3r::io::LoadNpy(dir_ + "/bf16/pts3d_1.npy");
   EXPECT_LT((a - b).abs().max().item<float>(), 0.1f * a.abs().max().item<float>());
+}
+
+}  // namespace
+
+namespace {
+
+TEST_F(CliInfer, TuneWritesPromptsThatInferLoads) {
+  const std::string prompts = dir_ + "/prompts.safetensors";
+  Result r = RunCli("tune --random-init " + SmallConfig() + " " + Images() +
+                    " --size 224 --prompt-length 4 --lr 1e-3 --max-triplets 4 --out " + prompts);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("consistency |X1 - X2|"), std::string::npos) << r.out;
+  auto file = test3r::io::LoadSafetensors(prompts);
+  EXPECT_EQ(file.at("prompts").sizes(), (std::vector<int64_t>{4, 4, 192}));
+  EXPECT_EQ(file.metadata.at("variant"), "deep");
+  Result infer = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                        " --size 224 --load-prompts " + prompts + " --out " + dir_ + "/tuned");
+  ASSERT_EQ(infer.rc, 0) << infer.err;
+  ExpectOneLineError(RunCli("tune --random-init " + SmallConfig() + " " + Images() +
+                            " --prompt-order sideways --out " + dir_ + "/x.safetensors"),
+                     "prompt order 'sideways'");
+  EXPECT_FALSE(fs::exists(dir_ + "/x.safetensors"));
 }
 
 }  // namespace

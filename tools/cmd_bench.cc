@@ -216,6 +216,10 @@ void RegisterBench(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--iters", args->iters, "repetitions per stage (best is reported)")
       ->capture_default_str();
+  cmd->add_flag("--ttt", args->ttt,
+                "time one Test3R step (forward + backward) against the naive schedule");
+  cmd->add_option("--prompt-length", args->prompt_length, "prompt tokens per layer for --ttt")
+      ->capture_default_str();
   cmd->callback([args] { RunBench(*args); });
 }
 

@@ -108,6 +108,8 @@ void RegisterInfer(CLI::App& app) {
   cmd->add_option("--out", args->out, "output directory")->required();
   cmd->add_option("--size", args->size, "512 (long side) or 224 (short side, square crop)")
       ->capture_default_str();
+  cmd->add_option("--load-prompts", args->load_prompts,
+                  "Test3R prompts tuned earlier (tune --out)");
   cmd->callback([args] { RunInfer(*args); });
 }
 

@@ -48,6 +48,12 @@ void RunInspect(const InspectArgs& a) {
             << "  other       " << std::setw(10) << Millions(c.other) << "  (mask token)\n"
             << "  total       " << std::setw(10) << Millions(c.total()) << "  (" << c.total()
             << ")\n";
+  const int64_t deep = config.enc_depth * a.prompt_length * config.enc_embed_dim;
+  const int64_t shallow = a.prompt_length * config.enc_embed_dim;
+  std::cout << "Test3R prompts (Np = " << a.prompt_length
+            << ", tuned at test time, not in the checkpoint):\n"
+            << "  deep        " << std::setw(10) << Millions(deep) << "  (" << deep << ")\n"
+            << "  shallow     " << std::setw(10) << Millions(shallow) << "  (" << shallow << ")\n";
 }
 
 }  // namespace
