@@ -1,7 +1,9 @@
 #pragma once
 
-// Binary little-endian PLY point clouds: x, y, z (float32), optional red/green/blue (uint8),
-// optional confidence (float32) and normals. No LibTorch: plain arrays.
+// PLY point clouds. The writer emits binary little-endian x, y, z (float32), optional normals
+// nx, ny, nz (float32), red/green/blue (uint8) and confidence (float32). The reader takes what
+// other tools write: ascii, binary_little_endian and binary_big_endian, any scalar property type,
+// other elements (faces, ...) and properties skipped. No LibTorch: plain arrays.
 
 #include <cstdint>
 #include <string>
@@ -19,5 +21,11 @@ struct PointCloud {
 
 std::string PlyBytes(const PointCloud& cloud);
 void WritePly(const std::string& path, const PointCloud& cloud);  // atomic
+
+// Parses the "vertex" element: x, y, z are required; nx/ny/nz, red/green/blue and confidence are
+// read when all of a group is present (float colours in [0, 1] are scaled to 0..255). `source`
+// names the data in errors. Any malformed, truncated or oversized input is a one-line Error.
+PointCloud ParsePly(const std::string& bytes, const std::string& source);
+PointCloud ReadPly(const std::string& path);
 
 }  // namespace test3r::io
