@@ -13,13 +13,15 @@
 
 namespace test3r::cli {
 
-void AddTuneFlags(CLI::App& app, TuneFlags* f) {
+void AddTuneFlags(CLI::App& app, TuneFlags* f, const std::string& prefix) {
   ttt::TuneOptions& o = f->options;
-  app.add_option("--lr", o.lr,
+  app.add_option("--" + prefix + "lr", o.lr,
                  "AdamW learning rate (paper: 7Scenes 1e-5, NRGBD 8e-5, DTU 4e-5, ETH3D 1e-5)")
       ->capture_default_str();
-  app.add_option("--epochs", o.epochs, "passes over the triplet set")->capture_default_str();
-  app.add_option("--accum", o.accum, "triplets per optimiser step (loss divided by it)")
+  app.add_option("--" + prefix + "epochs", o.epochs, "passes over the triplet set")
+      ->capture_default_str();
+  app.add_option("--" + prefix + "accum", o.accum,
+                 "triplets per optimiser step (loss divided by it)")
       ->capture_default_str();
   app.add_option("--prompt-length", o.prompt_length, "prompt tokens per layer (Np)")
       ->capture_default_str();
@@ -31,7 +33,7 @@ void AddTuneFlags(CLI::App& app, TuneFlags* f) {
       ->capture_default_str();
   app.add_flag("--distinct-sources", o.triplets.distinct_sources,
                "drop triplets with src1 == src2");
-  app.add_option("--seed", o.triplets.seed, "seed of the triplet subset and shuffles")
+  app.add_option("--" + prefix + "seed", o.triplets.seed, "seed of the triplet subset and shuffles")
       ->capture_default_str();
 }
 

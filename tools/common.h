@@ -33,7 +33,9 @@ struct TuneFlags {
   bool shallow = false;
   std::string order = "paper";
 };
-void AddTuneFlags(CLI::App& app, TuneFlags* flags);
+// prefix goes in front of the names that other commands also use (lr, epochs, accum, seed):
+// reconstruct and eval register --ttt-lr etc. next to the alignment's --lr.
+void AddTuneFlags(CLI::App& app, TuneFlags* flags, const std::string& prefix = "");
 ttt::TuneOptions ResolveTuneFlags(const TuneFlags& flags);
 // Tunes with a progress bar and prints the per-epoch and before/after summary.
 ttt::TuneResult RunTuning(model::Dust3r& net, const std::vector<at::Tensor>& images,

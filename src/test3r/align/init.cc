@@ -110,6 +110,13 @@ void GlobalAligner::Impl::SetDepthmap(int i, const at::Tensor& depth) {
 
 void GlobalAligner::Impl::SetFocal(int i, double focal) {
   if (focals_known) return;
+  if (!(focal > 0) || !std::isfinite(focal)) {
+    // The estimate is clipped at 0 (as upstream) when the pointmap is mirrored or behind the
+    // camera; log(0) would make every parameter NaN (upstream does just that). Start from
+    // upstream's focal_base, a 60 degree field of view, instead.
+    const auto [h, w] = shapes[i];
+    focal = std::max(h, w) / (2.0 * std::tan(M_PI / 6.0));
+  }
   torch::NoGradGuard no_grad;
   im_focals[i][0] = static_cast<float>(opt.focal_break * std::log(focal));
 }

@@ -1,0 +1,75 @@
+#pragma once
+
+// Writes an aligned scene to disk (every file atomically: temporary name, then rename). Layout of
+// `out_dir` (docs/pairs_format.md describes every file and array):
+//   scene.npz                    numpy arrays per image (pts3d_<i>, conf_<i>, depth_<i>, mask_<i>,
+//                                rgb_<i>) and for all images (focals, cams_to_world, ...)
+//   scene.ply                    binary xyz + rgb + confidence of the masked points
+//   scene.glb                    masked points (POINTS) + camera frusta (LINES), glTF y-up frame
+//   cameras.json                 per image: path, sizes, K (network and original), cam_to_world,
+//                                the map files and the depth PNG scale
+//   depth/<i>.npy, depth/<i>.png float32 depth, 16-bit PNG depth (depth = value * scale)
+//   conf/<i>.npy                 float32 confidence
+//   preview/<i>_depth.png, preview/<i>_conf.png   colour-mapped maps for a quick look
+//   sparse/0/{cameras,images,points3D}.txt       COLMAP text model at the original resolution
+// <i> is the image index written with three digits (000, 001, ...).
+
+#include <ATen/core/Tensor.h>
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "test3r/align/global_aligner.h"
+#include "test3r/image/image.h"
+
+namespace test3r::exporter {
+
+struct ExportOptions {
+  bool npz = true, ply = true, glb = true, colmap = true, maps = true, cameras_json = true;
+  int colmap_max_points = 100000;  // masked points written to points3D.txt (evenly subsampled)
+  double cam_size = 0;             // frustum depth in scene units in scene.glb; 0 = automatic
+  double min_conf_thr = 3;         // recorded in cameras.json (the masks are the scene's)
+  bool pair_viewer = false;        // recorded in cameras.json
+};
+
+struct ExportSummary {
+  std::vector<std::string> files;  // every file written, relative to out_dir
+  size_t points = 0;               // masked points (scene.ply / scene.glb)
+  size_t colmap_points = 0;
+};
+
+// Pinhole intrinsics; fx = fy at network resolution.
+struct Intrinsics {
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  std::array<std::array<double, 3>, 3> Matrix() const;
+};
+
+// Network intrinsics (DUSt3R's pixel convention: pixel (row v, col u) sits at (u, v)) to the
+// original image in the same convention: (u + 0.5 + crop_x) / scale_x - 0.5, f / scale_x (see
+// image::Image). COLMAP puts pixel centres at +0.5: add 0.5 to cx, cy for its files.
+Intrinsics ToOriginal(const Intrinsics& network, const image::Image& image);
+
+// images: one per scene view, giving path, sizes, scale/crop and (when defined) rgb; views without
+// rgb are coloured grey. The output directory is created. Errors name the file.
+ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Image>& images,
+                          const std::string& out_dir, const ExportOptions& options = {});
+
+// Poses and intrinsics read back from a cameras.json that ExportScene wrote (for known poses).
+struct KnownCameras {
+  at::Tensor cams_to_world;     // [n, 4, 4] float32
+  at::Tensor focals;            // [n] network pixels
+  at::Tensor principal_points;  // [n, 2] network pixels
+  std::vector<std::string> paths;
+  std::vector<std::array<int, 2>> sizes;  // network (height, width)
+};
+KnownCameras ReadCamerasJson(const std::string& path);
+// Sets known poses, focals and principal points (init "known_poses") after checking that the
+// cameras match the images in count and network size; `source` names the file in errors.
+void ApplyKnownCameras(const KnownCameras& cameras, const std::vector<image::Image>& images,
+                       const std::string& source, align::GlobalAlignOptions* options);
+
+// The quaternion (w, x, y, z), w >= 0, of a rotation matrix [3, 3] (COLMAP's order).
+std::array<double, 4> RotationToQuaternionWxyz(const at::Tensor& rotation);
+
+}  // namespace test3r::exporter

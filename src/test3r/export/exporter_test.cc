@@ -1,0 +1,335 @@
+// Every export of a synthetic ground-truth scene read back: scene.npz, scene.ply, scene.glb, the
+// COLMAP model (its points reproject onto their observations), cameras.json and the depth maps.
+
+#include "test3r/export/exporter.h"
+
+#include <gtest/gtest.h>
+#include <tiny_gltf.h>
+#include <torch/torch.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "test3r/align/geometry.h"
+#include "test3r/align/scene_graph.h"
+#include "test3r/io/npy.h"
+#include "test3r/io/ply.h"
+#include "test3r/recon/synthetic.h"
+#include "test3r/util/error.h"
+#include "test3r/util/fs.h"
+#include "test3r/util/testing.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::exporter {
+namespace {
+
+// The members of an uncompressed .npz (as io::SaveNpz writes them).
+std::map<std::string, at::Tensor> ReadNpz(const std::string& path, const std::string& tmp_dir) {
+  const std::string z = ReadFile(path);
+  std::map<std::string, at::Tensor> out;
+  size_t pos = 0;
+  auto u32 = [&](size_t at) {
+    uint32_t v;
+    std::memcpy(&v, z.data() + at, 4);
+    return v;
+  };
+  auto u16 = [&](size_t at) {
+    uint16_t v;
+    std::memcpy(&v, z.data() + at, 2);
+    return v;
+  };
+  while (pos + 30 <= z.size() && u32(pos) == 0x04034b50) {
+    const uint32_t size = u32(pos + 18);
+    const uint16_t name_len = u16(pos + 26), extra = u16(pos + 28);
+    std::string name = z.substr(pos + 30, name_len);
+    const std::string data = z.substr(pos + 30 + name_len + extra, size);
+    const std::string file = tmp_dir + "/member.npy";
+    WriteFileAtomic(file, data);
+    out[name.substr(0, name.size() - 4)] = io::LoadNpy(file);
+    pos += 30 + name_len + extra + size;
+  }
+  return out;
+}
+
+std::vector<std::string> DataLines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.empty() || line[0] != '#') lines.push_back(line);
+  return lines;
+}
+
+class Export : public ::testing::Test {
+ protected:
+  static constexpr int kN = 3, kH = 48, kW = 64;
+  void SetUp() override {
+    at::set_num_threads(1);
+    dir_ = test3r::testing::MakeTempDir("t3export");
+    const recon::SyntheticScene s = recon::MakeSyntheticScene(kN, align::MakePairs(kN), kH, kW, 1);
+    focal_ = s.focal;
+    scene_.poses_c2w = s.cams_to_world;
+    scene_.focals = torch::full({kN}, focal_);
+    scene_.principal_points = torch::tensor({kW / 2.0, kH / 2.0}).repeat({kN, 1});
+    auto gen = at::make_generator<at::CPUGeneratorImpl>(9);
+    for (int i = 0; i < kN; ++i) {
+      scene_.depthmaps.push_back(s.depthmaps[i]);
+      scene_.pts3d.push_back(
+          align::DepthmapToPts3d(s.depthmaps[i], focal_, kW / 2.0, kH / 2.0, s.cams_to_world[i]));
+      scene_.conf.push_back(1 + torch::randn({kH, kW}, gen).exp() * 2);
+      scene_.masks.push_back(scene_.conf.back() > 3);
+    }
+    scene_.final_loss = 0.25;
+    scene_.loss_curve = {0.5, 0.25};
+    // Original 128x100, resized to 64x50 and centre-cropped to 64x48.
+    for (int i = 0; i < kN; ++i) {
+      image::Image im;
+      im.height = kH;
+      im.width = kW;
+      im.original_width = 128;
+      im.original_height = 100;
+      im.scale_x = im.scale_y = 0.5;
+      im.crop_y = 1;
+      im.path = "/photos/view" + std::to_string(i) + ".jpg";
+      im.rgb = torch::randint(0, 256, {kH, kW, 3}, gen, torch::kUInt8);
+      images_.push_back(im);
+    }
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Out() const { return dir_ + "/out"; }
+  int64_t Masked() const {
+    int64_t n = 0;
+    for (const auto& m : scene_.masks) n += m.sum().item<int64_t>();
+    return n;
+  }
+  std::string dir_;
+  double focal_ = 0;
+  align::Scene scene_;
+  std::vector<image::Image> images_;
+};
+
+TEST_F(Export, WritesEveryFile) {
+  const ExportSummary s = ExportScene(scene_, images_, Out());
+  EXPECT_EQ(static_cast<int64_t>(s.points), Masked());
+  for (const char* f :
+       {"scene.npz", "scene.ply", "scene.glb", "cameras.json", "sparse/0/cameras.txt",
+        "sparse/0/images.txt", "sparse/0/points3D.txt", "depth/000.npy", "depth/002.png",
+        "conf/001.npy", "preview/000_depth.png", "preview/002_conf.png"})
+    EXPECT_TRUE(fs::exists(Out() + "/" + f)) << f;
+  EXPECT_EQ(s.files.size(), 7u + 5u * kN);
+  for (const auto& e : fs::recursive_directory_iterator(Out()))  // no temporary left behind
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+}
+
+TEST_F(Export, NpzHoldsThePerImageArrays) {
+  ExportScene(scene_, images_, Out());
+  const auto a = ReadNpz(Out() + "/scene.npz", dir_);
+  EXPECT_TRUE(a.at("pts3d_2").allclose(scene_.pts3d[2]));
+  EXPECT_TRUE(a.at("depth_1").equal(scene_.depthmaps[1]));
+  EXPECT_TRUE(a.at("conf_0").equal(scene_.conf[0]));
+  EXPECT_TRUE(a.at("mask_0").equal(scene_.masks[0]));
+  EXPECT_TRUE(a.at("rgb_1").equal(images_[1].rgb));
+  EXPECT_TRUE(a.at("cams_to_world").allclose(scene_.poses_c2w));
+  EXPECT_NEAR(a.at("focals")[1].item<double>(), focal_, 1e-4);
+  EXPECT_EQ(a.at("intrinsics")[0][0][2].item<float>(), kW / 2.0f);
+  EXPECT_EQ(a.at("image_shapes")[2][0].item<int64_t>(), kH);
+  EXPECT_EQ(a.at("final_loss").item<double>(), 0.25);
+  EXPECT_EQ(a.at("loss_curve").size(0), 2);
+}
+
+TEST_F(Export, PlyHasTheMaskedPoints) {
+  ExportScene(scene_, images_, Out());
+  const io::PointCloud ply = io::ReadPly(Out() + "/scene.ply");
+  ASSERT_EQ(static_cast<int64_t>(ply.size()), Masked());
+  ASSERT_EQ(ply.rgb.size(), 3 * ply.size());
+  ASSERT_EQ(ply.confidence.size(), ply.size());
+  // The first point is view 0's first masked pixel.
+  const at::Tensor idx = scene_.masks[0].reshape({-1}).nonzero()[0][0];
+  const at::Tensor p = scene_.pts3d[0].reshape({-1, 3})[idx.item<int64_t>()];
+  for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(ply.xyz[k], p[k].item<float>());
+  EXPECT_FLOAT_EQ(ply.confidence[0],
+                  scene_.conf[0].reshape({-1})[idx.item<int64_t>()].item<float>());
+  EXPECT_EQ(ply.rgb[0], images_[0].rgb.reshape({-1, 3})[idx.item<int64_t>()][0].item<uint8_t>());
+}
+
+TEST_F(Export, GlbHasPointsAndFrustaInTheDemoFrame) {
+  ExportScene(scene_, images_, Out());
+  const std::string bytes = ReadFile(Out() + "/scene.glb");
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
+                                          reinterpret_cast<const unsigned char*>(bytes.data()),
+                                          static_cast<unsigned>(bytes.size())))
+      << err;
+  ASSERT_EQ(model.meshes.size(), 2u);
+  const auto& points = model.meshes[0].primitives[0];
+  EXPECT_EQ(points.mode, TINYGLTF_MODE_POINTS);
+  EXPECT_EQ(static_cast<int64_t>(model.accessors[points.attributes.at("POSITION")].count),
+            Masked());
+  EXPECT_EQ(model.accessors[points.attributes.at("COLOR_0")].componentType,
+            TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
+  const auto& lines = model.meshes[1].primitives[0];
+  EXPECT_EQ(lines.mode, TINYGLTF_MODE_LINE);
+  EXPECT_EQ(model.accessors[lines.indices].count, 16u * kN);
+  // Camera 0's apex sits at the origin; its optical axis is +z and its image "up" is +y.
+  const auto& acc = model.accessors[lines.attributes.at("POSITION")];
+  const auto& view = model.bufferViews[acc.bufferView];
+  const float* xyz = reinterpret_cast<const float*>(model.buffers[0].data.data() + view.byteOffset +
+                                                    acc.byteOffset);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(xyz[k], 0.0f, 1e-5);
+  EXPECT_GT(xyz[3 + 2], 0.0f);  // corner (0, 0): in front...
+  EXPECT_GT(xyz[3 + 1], 0.0f);  // ...and above (image row 0 is the top)
+}
+
+TEST_F(Export, ColmapPointsReprojectOntoTheirObservations) {
+  ExportOptions opt;
+  opt.colmap_max_points = 500;
+  const ExportSummary s = ExportScene(scene_, images_, Out(), opt);
+  EXPECT_LE(s.colmap_points, 500u);
+  EXPECT_GT(s.colmap_points, 250u);
+  const auto cams = DataLines(ReadFile(Out() + "/sparse/0/cameras.txt"));
+  ASSERT_EQ(cams.size(), static_cast<size_t>(kN));
+  std::istringstream c0(cams[0]);
+  int id, w, h;
+  std::string model;
+  double fx, fy, cx, cy;
+  c0 >> id >> model >> w >> h >> fx >> fy >> cx >> cy;
+  EXPECT_EQ(model, "PINHOLE");
+  EXPECT_EQ(w, 128);
+  EXPECT_EQ(h, 100);
+  EXPECT_NEAR(fx, focal_ / 0.5, 1e-4);
+  EXPECT_NEAR(cx, (kW / 2.0 + 0.5) / 0.5, 1e-6);
+  EXPECT_NEAR(cy, (kH / 2.0 + 0.5 + 1) / 0.5, 1e-6);
+
+  const auto ims = DataLines(ReadFile(Out() + "/sparse/0/images.txt"));
+  ASSERT_EQ(ims.size(), 2u * kN);
+  struct Cam {
+    at::Tensor r, t;
+    std::vector<std::array<double, 3>> obs;
+  };
+  std::map<int, Cam> by_id;
+  for (int i = 0; i < kN; ++i) {
+    std::istringstream in(ims[2 * i]);
+    int image_id, cam_id;
+    double qw, qx, qy, qz, tx, ty, tz;
+    std::string name;
+    in >> image_id >> qw >> qx >> qy >> qz >> tx >> ty >> tz >> cam_id >> name;
+    EXPECT_EQ(name, "view" + std::to_string(i) + ".jpg");
+    EXPECT_GE(qw, 0);
+    Cam& cam = by_id[image_id];
+    cam.r = align::QuatToRotmat(torch::tensor({qx, qy, qz, qw}, torch::kFloat64));
+    cam.t = torch::tensor({tx, ty, tz}, torch::kFloat64);
+    const at::Tensor w2c = scene_.poses_c2w[i].to(torch::kFloat64).inverse();
+    EXPECT_LT((cam.r - w2c.narrow(0, 0, 3).narrow(1, 0, 3)).abs().max().item<double>(), 1e-6);
+    std::istringstream obs(ims[2 * i + 1]);
+    double x, y, pid;
+    while (obs >> x >> y >> pid) cam.obs.push_back({x, y, pid});
+  }
+  const auto pts = DataLines(ReadFile(Out() + "/sparse/0/points3D.txt"));
+  ASSERT_EQ(pts.size(), s.colmap_points);
+  double worst = 0;
+  for (const auto& line : pts) {
+    std::istringstream in(line);
+    double pid, x, y, z, r, g, b, err, image_id, idx;
+    in >> pid >> x >> y >> z >> r >> g >> b >> err >> image_id >> idx;
+    const Cam& cam = by_id.at(static_cast<int>(image_id));
+    ASSERT_LT(idx, cam.obs.size());
+    EXPECT_EQ(cam.obs[static_cast<size_t>(idx)][2], pid);
+    const at::Tensor p = cam.r.mv(torch::tensor({x, y, z}, torch::kFloat64)) + cam.t;
+    const double u = fx * p[0].item<double>() / p[2].item<double>() + cx;
+    const double v = fy * p[1].item<double>() / p[2].item<double>() + cy;
+    worst = std::max({worst, std::abs(u - cam.obs[static_cast<size_t>(idx)][0]),
+                      std::abs(v - cam.obs[static_cast<size_t>(idx)][1])});
+  }
+  EXPECT_LT(worst, 2e-3);
+}
+
+TEST_F(Export, CamerasJsonAndDepthMapsReadBack) {
+  ExportScene(scene_, images_, Out());
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(Out() + "/cameras.json"));
+  ASSERT_EQ(j["images"].size(), static_cast<size_t>(kN));
+  const auto& e = j["images"][1];
+  EXPECT_EQ(e["path"], "/photos/view1.jpg");
+  EXPECT_EQ(e["original_width"], 128);
+  EXPECT_NEAR(e["K"][0][0].get<double>(), focal_, 1e-4);
+  EXPECT_NEAR(e["K_original"][0][0].get<double>(), focal_ * 2, 1e-3);
+  EXPECT_NEAR(e["K_original"][1][2].get<double>(), (kH / 2.0 + 0.5 + 1) / 0.5 - 0.5, 1e-6);
+  EXPECT_EQ(j["final_loss"].get<double>(), 0.25);
+
+  const cv::Mat png =
+      cv::imread(Out() + "/" + e["depth_png"].get<std::string>(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(png.type(), CV_16U);
+  const double scale = e["depth_png_scale"].get<double>();
+  const at::Tensor d = scene_.depthmaps[1];
+  EXPECT_NEAR(png.at<uint16_t>(10, 20) * scale, d[10][20].item<double>(), scale);
+  EXPECT_TRUE(io::LoadNpy(Out() + "/" + e["depth_npy"].get<std::string>()).equal(d));
+
+  const KnownCameras k = ReadCamerasJson(Out() + "/cameras.json");
+  EXPECT_TRUE(k.cams_to_world.allclose(scene_.poses_c2w, 1e-5, 1e-6));
+  EXPECT_NEAR(k.focals[2].item<double>(), focal_, 1e-4);
+  align::GlobalAlignOptions opt;
+  ApplyKnownCameras(k, images_, "cameras.json", &opt);
+  EXPECT_EQ(opt.init, "known_poses");
+  EXPECT_TRUE(opt.known_pp.defined());
+  std::vector<image::Image> fewer(images_.begin(), images_.begin() + 2);
+  EXPECT_THROW(ApplyKnownCameras(k, fewer, "cameras.json", &opt), Error);
+  std::vector<image::Image> other = images_;
+  other[0].width = 32;
+  EXPECT_THROW(ApplyKnownCameras(k, other, "cameras.json", &opt), Error);
+  WriteFileAtomic(dir_ + "/bad.json", "{\"images\": [{\"K\": 1}]}");
+  try {
+    ReadCamerasJson(dir_ + "/bad.json");
+    FAIL() << "no error";
+  } catch (const Error& err) {
+    EXPECT_NE(std::string(err.what()).find("bad.json"), std::string::npos);
+  }
+}
+
+TEST_F(Export, ImagesWithoutPixelsAreGrey) {
+  for (auto& im : images_) {
+    im.rgb = at::Tensor();
+    im.path.clear();
+  }
+  ExportOptions opt;
+  opt.glb = opt.maps = false;
+  ExportScene(scene_, images_, Out(), opt);
+  EXPECT_FALSE(fs::exists(Out() + "/scene.glb"));
+  const auto ims = DataLines(ReadFile(Out() + "/sparse/0/images.txt"));
+  EXPECT_NE(ims[0].find("image_000.png"), std::string::npos);
+  const auto a = ReadNpz(Out() + "/scene.npz", dir_);
+  EXPECT_EQ(a.count("rgb_0"), 0u);
+}
+
+TEST(Intrinsics, OriginalAndQuaternionConventions) {
+  image::Image im;
+  im.scale_x = 0.25;
+  im.scale_y = 0.5;
+  im.crop_x = 4;
+  im.crop_y = 2;
+  Intrinsics k;
+  k.fx = k.fy = 100;
+  k.cx = 32;
+  k.cy = 24;
+  const Intrinsics o = ToOriginal(k, im);
+  EXPECT_DOUBLE_EQ(o.fx, 400);
+  EXPECT_DOUBLE_EQ(o.fy, 200);
+  EXPECT_DOUBLE_EQ(o.cx, (32 + 0.5 + 4) / 0.25 - 0.5);
+  EXPECT_DOUBLE_EQ(o.cy, (24 + 0.5 + 2) / 0.5 - 0.5);
+  // 90 degrees about z.
+  const at::Tensor r =
+      torch::tensor({0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0}).reshape({3, 3});
+  const auto q = RotationToQuaternionWxyz(r);
+  EXPECT_NEAR(q[0], std::sqrt(0.5), 1e-7);
+  EXPECT_NEAR(q[3], std::sqrt(0.5), 1e-7);
+  EXPECT_NEAR(q[1], 0, 1e-7);
+}
+
+}  // namespace
+}  // namespace test3r::exporter

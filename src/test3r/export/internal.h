@@ -1,0 +1,52 @@
+#pragma once
+
+// Shared by the writers of the export module (not a public API).
+
+#include <ATen/core/Tensor.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "test3r/export/exporter.h"
+
+namespace test3r::exporter::internal {
+
+// One scene view on the CPU, float32 / uint8 / bool.
+struct View {
+  int index = 0;
+  int height = 0, width = 0;
+  at::Tensor pts3d;         // [H, W, 3] world
+  at::Tensor conf;          // [H, W]
+  at::Tensor depth;         // [H, W]
+  at::Tensor mask;          // [H, W] bool
+  at::Tensor rgb;           // [H, W, 3] uint8 (grey when the image has none)
+  at::Tensor cam_to_world;  // [4, 4] float64
+  Intrinsics k;             // network pixels
+  Intrinsics k_original;    // original pixels, same convention
+  const image::Image* image = nullptr;
+  std::string name;  // file name for COLMAP's NAME
+};
+
+std::vector<View> PrepareViews(const align::Scene& scene, const std::vector<image::Image>& images);
+
+// The masked points of all views, in view then row-major pixel order.
+struct Points {
+  std::vector<float> xyz;
+  std::vector<uint8_t> rgb;
+  std::vector<float> conf;
+  std::vector<int> view;   // view index per point
+  std::vector<int> pixel;  // row * W + col per point
+  size_t size() const { return view.size(); }
+};
+Points MaskedPoints(const std::vector<View>& views);
+
+std::string GlbBytes(const std::vector<View>& views, const Points& points, double cam_size);
+
+struct ColmapText {
+  std::string cameras, images, points3d;
+  size_t num_points = 0;
+};
+ColmapText ColmapModel(const std::vector<View>& views, const Points& points, int max_points);
+
+}  // namespace test3r::exporter::internal

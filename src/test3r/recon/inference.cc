@@ -1,0 +1,198 @@
+#include "test3r/recon/inference.h"
+
+#include <torch/torch.h>
+
+#include <chrono>
+#include <map>
+#include <utility>
+
+#include "test3r/util/error.h"
+
+namespace test3r::recon {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+c10::Device ModelDevice(model::Dust3r& net) {
+  for (const auto& p : net->parameters()) return p.device();
+  return c10::Device(c10::kCPU);
+}
+
+void Sync(const c10::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+double Since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+at::Tensor As4d(const at::Tensor& image, size_t index) {
+  if (image.dim() == 3) return image.unsqueeze(0);
+  if (image.dim() == 4 && image.size(0) == 1) return image;
+  Fail("image ", index, ": expected a [1, 3, H, W] or [3, H, W] tensor, got ", image.sizes());
+}
+
+void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align::Edge>& edges) {
+  if (images.empty()) Fail("inference: no images");
+  const int n = static_cast<int>(images.size());
+  for (int i = 0; i < n; ++i)
+    if (!images[i].defined()) Fail("inference: image ", i, " is an undefined tensor");
+  for (const auto& [i, j] : edges) {
+    if (i < 0 || j < 0 || i >= n || j >= n || i == j)
+      Fail("inference: bad pair (", i, ", ", j, ") for ", n, " images");
+  }
+}
+
+bool SameShape(const at::Tensor& a, const at::Tensor& b) {
+  return a.size(-2) == b.size(-2) && a.size(-1) == b.size(-1);
+}
+
+bool AllSameShape(const std::vector<at::Tensor>& images) {
+  for (const auto& im : images)
+    if (!SameShape(im, images[0])) return false;
+  return true;
+}
+
+// Appends the per-pair slices of one decoder batch (float32, the batch's device).
+void AppendBatch(const model::HeadOutput& h1, const model::HeadOutput& h2,
+                 align::PairPredictions* out) {
+  const int64_t b = h1.pts3d.size(0);
+  for (int64_t k = 0; k < b; ++k) {
+    out->pts3d_i.push_back(h1.pts3d[k].to(torch::kFloat32).contiguous());
+    out->conf_i.push_back(h1.conf[k].to(torch::kFloat32).contiguous());
+    out->pts3d_j.push_back(h2.pts3d[k].to(torch::kFloat32).contiguous());
+    out->conf_j.push_back(h2.conf[k].to(torch::kFloat32).contiguous());
+  }
+}
+
+model::Encoded Gather(const std::vector<model::Encoded>& cache, const std::vector<int>& idx) {
+  std::vector<at::Tensor> tokens, positions;
+  for (int i : idx) {
+    tokens.push_back(cache[i].tokens);
+    positions.push_back(cache[i].positions);
+  }
+  model::Encoded e;
+  e.tokens = tokens.size() == 1 ? tokens[0] : torch::cat(tokens);
+  e.positions = positions.size() == 1 ? positions[0] : torch::cat(positions);
+  e.height = cache[idx[0]].height;
+  e.width = cache[idx[0]].width;
+  return e;
+}
+
+}  // namespace
+
+align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                                  const std::vector<align::Edge>& edges,
+                                  const InferenceOptions& options, InferenceStats* stats,
+                                  const InferenceProgress& progress) {
+  CheckInputs(images, edges);
+  if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
+  if (options.tune_malloc) align::TuneMallocForTensorLoops();
+  torch::NoGradGuard no_grad;
+  const c10::Device device = ModelDevice(net);
+  InferenceStats local;
+  InferenceStats& st = stats ? *stats : local;
+  const int n = static_cast<int>(images.size());
+
+  // Encoder: which images actually need encoding (a duplicated image shares its storage), grouped
+  // by size so that each group runs as one batch (bounded by 2 x batch_size images).
+  auto start = Clock::now();
+  std::vector<int> source(n);
+  std::map<std::pair<int64_t, int64_t>, std::vector<int>> groups;
+  for (int i = 0; i < n; ++i) {
+    source[i] = i;
+    for (int k = 0; k < i; ++k) {
+      if (images[k].is_same(images[i]) ||
+          (images[k].data_ptr() == images[i].data_ptr() && images[k].sizes() == images[i].sizes() &&
+           images[k].strides() == images[i].strides())) {
+        source[i] = source[k];
+        break;
+      }
+    }
+    if (source[i] == i) groups[{images[i].size(-2), images[i].size(-1)}].push_back(i);
+  }
+  std::vector<model::Encoded> cache(n);
+  const size_t chunk = static_cast<size_t>(2 * options.batch_size);
+  for (const auto& [shape, members] : groups) {
+    for (size_t s = 0; s < members.size(); s += chunk) {
+      std::vector<at::Tensor> batch;
+      std::vector<int> ids(members.begin() + s,
+                           members.begin() + std::min(members.size(), s + chunk));
+      for (int i : ids) batch.push_back(As4d(images[i], i).to(device));
+      model::Encoded e = net->encode(batch.size() == 1 ? batch[0] : torch::cat(batch));
+      for (size_t k = 0; k < ids.size(); ++k) {
+        const int64_t kk = static_cast<int64_t>(k);
+        cache[ids[k]] = model::Encoded{
+            e.tokens.slice(0, kk, kk + 1), e.positions.slice(0, kk, kk + 1), e.height, e.width, {}};
+      }
+      st.images_encoded += static_cast<int>(ids.size());
+      ++st.encoder_batches;
+    }
+  }
+  for (int i = 0; i < n; ++i) cache[i] = cache[source[i]];
+  Sync(device);
+  st.encoder_seconds += Since(start);
+
+  // Decoder and heads per batch of pairs.
+  start = Clock::now();
+  align::PairPredictions out;
+  out.edges = edges;
+  const int total = static_cast<int>(edges.size());
+  const int batch = AllSameShape(images) ? options.batch_size : 1;
+  for (int s = 0; s < total; s += batch) {
+    std::vector<int> idx1, idx2;
+    for (int e = s; e < std::min(total, s + batch); ++e) {
+      idx1.push_back(edges[e].first);
+      idx2.push_back(edges[e].second);
+    }
+    const model::Encoded e1 = Gather(cache, idx1), e2 = Gather(cache, idx2);
+    const model::Decoded d = net->decode(e1, e2);
+    const model::HeadOutput h1 = net->head(1, d.view1, e1.height, e1.width);
+    const model::HeadOutput h2 = net->head(2, d.view2, e2.height, e2.width);
+    if (!h1.conf.defined() || !h2.conf.defined())
+      Fail("inference: the model has no confidence output (conf_mode), which alignment needs");
+    AppendBatch(h1, h2, &out);
+    st.pairs_decoded += static_cast<int>(idx1.size());
+    ++st.decoder_batches;
+    if (progress) progress(std::min(total, s + batch), total);
+  }
+  Sync(device);
+  st.decoder_seconds += Since(start);
+  return out;
+}
+
+align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                                       const std::vector<align::Edge>& edges,
+                                       const InferenceOptions& options, InferenceStats* stats) {
+  CheckInputs(images, edges);
+  if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
+  if (options.tune_malloc) align::TuneMallocForTensorLoops();
+  torch::NoGradGuard no_grad;
+  const c10::Device device = ModelDevice(net);
+  InferenceStats local;
+  InferenceStats& st = stats ? *stats : local;
+  const auto start = Clock::now();
+  align::PairPredictions out;
+  out.edges = edges;
+  const int total = static_cast<int>(edges.size());
+  const int batch = AllSameShape(images) ? options.batch_size : 1;
+  for (int s = 0; s < total; s += batch) {
+    std::vector<at::Tensor> x1, x2;
+    for (int e = s; e < std::min(total, s + batch); ++e) {
+      x1.push_back(As4d(images[edges[e].first], edges[e].first).to(device));
+      x2.push_back(As4d(images[edges[e].second], edges[e].second).to(device));
+    }
+    const model::PairOutput o = net->forward(torch::cat(x1), torch::cat(x2));
+    AppendBatch(o.view1, o.view2, &out);
+    st.images_encoded += static_cast<int>(2 * x1.size());
+    st.encoder_batches += SameShape(x1[0], x2[0]) ? 1 : 2;
+    st.pairs_decoded += static_cast<int>(x1.size());
+    ++st.decoder_batches;
+  }
+  Sync(device);
+  st.decoder_seconds += Since(start);
+  return out;
+}
+
+}  // namespace test3r::recon
