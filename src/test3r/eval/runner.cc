@@ -1,0 +1,379 @@
+#include "test3r/eval/runner.h"
+
+#include <ATen/ATen.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "test3r/io/json.h"
+#include "test3r/util/error.h"
+#include "test3r/util/fs.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::eval {
+
+namespace {
+
+at::Tensor Cpu(const at::Tensor& t) { return t.detach().to(at::kCPU, at::kFloat).contiguous(); }
+
+Pose PoseOf(const at::Tensor& t4x4) {
+  const at::Tensor p = t4x4.detach().to(at::kCPU, at::kDouble).contiguous();
+  Pose out;
+  std::copy(p.data_ptr<double>(), p.data_ptr<double>() + 16, out.begin());
+  return out;
+}
+
+// A general 4x4 inverse: the first predicted pose is rigid for the optimiser but need not be for
+// other reconstruction functions.
+Pose Inverse(const Pose& m) {
+  const at::Tensor t = at::from_blob(const_cast<double*>(m.data()), {4, 4}, at::kDouble);
+  return PoseOf(at::inverse(t));
+}
+
+std::string SafeName(const std::string& scene) {
+  std::string s = scene;
+  for (char& c : s) {
+    if (c == '/' || c == '\\' || c == ' ') c = '_';
+  }
+  return s;
+}
+
+SceneResult ScoreReconstruction(const EvalScene& truth, const align::Scene& pred,
+                                const EvalOptions& options) {
+  const size_t n = truth.images.size();
+  if (pred.pts3d.size() != n || pred.poses_c2w.size(0) != static_cast<int64_t>(n)) {
+    Fail("the reconstruction has ", pred.pts3d.size(), " views for ", n, " images");
+  }
+  const Pose to_pred_cam1 = Inverse(PoseOf(pred.poses_c2w[0]));
+  const Pose to_gt_cam1 = Inverse(truth.poses[0]);
+  std::vector<float> pred_cam1, gt_cam1, world;
+  std::vector<uint8_t> valid, view_valid;
+  for (size_t i = 0; i < n; ++i) {
+    const cv::Mat& depth = truth.depths[i];
+    const at::Tensor pts = Cpu(pred.pts3d[i]);
+    if (pts.dim() != 3 || pts.size(0) != depth.rows || pts.size(1) != depth.cols ||
+        pts.size(2) != 3) {
+      Fail("view ", i, ": predicted points ", pts.sizes(), " for a ", depth.cols, "x", depth.rows,
+           " ground truth");
+    }
+    const float* p = pts.data_ptr<float>();
+    for (int64_t k = 0; k < pts.numel() / 3; ++k) {
+      const Point3 q = Transform(to_pred_cam1, {p[3 * k], p[3 * k + 1], p[3 * k + 2]});
+      for (int c = 0; c < 3; ++c) pred_cam1.push_back(static_cast<float>(q[c]));
+    }
+    DepthToWorld(depth, truth.intrinsics[i], truth.poses[i], &world, &view_valid);
+    for (size_t k = 0; k < view_valid.size(); ++k) {
+      const Point3 q = Transform(to_gt_cam1, {world[3 * k], world[3 * k + 1], world[3 * k + 2]});
+      for (int c = 0; c < 3; ++c) gt_cam1.push_back(static_cast<float>(q[c]));
+    }
+    valid.insert(valid.end(), view_valid.begin(), view_valid.end());
+  }
+  const NormalizedClouds clouds = NormalizeScaleShift(pred_cam1, gt_cam1, valid, truth.poses[0]);
+  SceneResult r;
+  r.reconstruction = EvaluateReconstruction(clouds.pred, clouds.gt, options.reconstruction);
+  return r;
+}
+
+SceneResult ScoreDepth(const EvalScene& truth, const align::Scene& pred,
+                       const EvalOptions& options) {
+  const int key = truth.key_view;
+  if (key < 0 || key >= static_cast<int>(pred.depthmaps.size())) {
+    Fail("the reconstruction has no depth map for key view ", key);
+  }
+  const at::Tensor d = Cpu(pred.depthmaps[key]);
+  const image::Image& im = truth.images[key];
+  if (d.dim() != 2 || d.size(0) != im.height || d.size(1) != im.width) {
+    Fail("key-view depth ", d.sizes(), " for a ", im.width, "x", im.height, " network input");
+  }
+  // Nearest neighbour from the network grid to the ground truth's pixels (RobustMVD resizes its
+  // prediction to the ground truth's size with order-0 interpolation), through the original
+  // image's pixels when the ground truth has another size.
+  const cv::Mat& gt = truth.key_depth;
+  if (gt.empty() || im.original_width <= 0 || im.original_height <= 0) {
+    Fail("no key-view ground truth or original image size");
+  }
+  const double gx = static_cast<double>(im.original_width) / gt.cols;
+  const double gy = static_cast<double>(im.original_height) / gt.rows;
+  const float* dp = d.data_ptr<float>();
+  std::vector<int> col(gt.cols, -1), row(gt.rows, -1);
+  for (int x = 0; x < gt.cols; ++x) {
+    const int c = static_cast<int>(std::floor((x + 0.5) * gx * im.scale_x - im.crop_x));
+    if (c >= 0 && c < im.width) col[x] = c;
+  }
+  for (int y = 0; y < gt.rows; ++y) {
+    const int r = static_cast<int>(std::floor((y + 0.5) * gy * im.scale_y - im.crop_y));
+    if (r >= 0 && r < im.height) row[y] = r;
+  }
+  std::vector<float> pred_full(gt.total(), 0.0f), gt_full(gt.total());
+  std::vector<uint8_t> inside(gt.total(), 0);
+  for (int y = 0; y < gt.rows; ++y) {
+    const float* g = gt.ptr<float>(y);
+    for (int x = 0; x < gt.cols; ++x) {
+      const size_t k = static_cast<size_t>(y) * gt.cols + x;
+      gt_full[k] = g[x];
+      if (row[y] >= 0 && col[x] >= 0) {
+        pred_full[k] = dp[static_cast<size_t>(row[y]) * im.width + col[x]];
+        inside[k] = 1;
+      }
+    }
+  }
+  SceneResult r;
+  r.depth = EvaluateDepth(pred_full, gt_full, inside, options.depth);
+  return r;
+}
+
+nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
+  nlohmann::json j = {{"dataset", DatasetName(kind)},
+                      {"scene", r.scene},
+                      {"ok", r.ok},
+                      {"views", r.views},
+                      {"seconds", r.seconds}};
+  if (!r.ok) {
+    j["error"] = r.error;
+    return j;
+  }
+  if (IsDepthBenchmark(kind)) {
+    const DepthMetrics& m = r.depth;
+    j.update({{"absrel", m.absrel},
+              {"inliers103", m.inlier_ratio},
+              {"scale", m.scale},
+              {"pixels", m.pixels}});
+  } else {
+    const ReconstructionMetrics& m = r.reconstruction;
+    j.update({{"acc", m.acc},
+              {"acc_med", m.acc_med},
+              {"comp", m.comp},
+              {"comp_med", m.comp_med},
+              {"nc1", m.nc1},
+              {"nc1_med", m.nc1_med},
+              {"nc2", m.nc2},
+              {"nc2_med", m.nc2_med},
+              {"nc", m.nc},
+              {"nc_med", m.nc_med},
+              {"icp_fitness", m.icp_fitness},
+              {"icp_inlier_rmse", m.icp_inlier_rmse},
+              {"icp_transformation", m.icp_transform},
+              {"pred_points", m.pred_points},
+              {"gt_points", m.gt_points}});
+  }
+  return j;
+}
+
+std::string TableName(DatasetKind kind) {
+  switch (kind) {
+    case DatasetKind::kSevenScenes:
+      return "7Scenes";
+    case DatasetKind::kNrgbd:
+      return "NRGBD";
+    case DatasetKind::kSynthetic:
+      return "Synthetic";
+    case DatasetKind::kDtu:
+      return "DTU";
+    case DatasetKind::kEth3d:
+      return "ETH3D";
+  }
+  return "";
+}
+
+std::string Cell(double v, int precision, int width) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%-*.*f", width, precision, v);
+  return buf;
+}
+
+std::string Pad(const std::string& s, size_t width) {
+  return s.size() >= width ? s + " " : s + std::string(width - s.size(), ' ');
+}
+
+void Summarise(EvalSummary* s) {
+  ReconstructionMetrics& m = s->reconstruction;
+  m = ReconstructionMetrics();
+  double rel = 0, tau = 0;
+  int rel_n = 0, tau_n = 0;
+  for (const SceneResult& r : s->scenes) {
+    if (!r.ok) continue;
+    const ReconstructionMetrics& x = r.reconstruction;
+    m.acc += x.acc;
+    m.acc_med += x.acc_med;
+    m.comp += x.comp;
+    m.comp_med += x.comp_med;
+    m.nc1 += x.nc1;
+    m.nc1_med += x.nc1_med;
+    m.nc2 += x.nc2;
+    m.nc2_med += x.nc2_med;
+    m.nc += x.nc;
+    m.nc_med += x.nc_med;
+    if (std::isfinite(r.depth.absrel)) rel += r.depth.absrel, ++rel_n;
+    if (std::isfinite(r.depth.inlier_ratio)) tau += r.depth.inlier_ratio, ++tau_n;
+  }
+  const double n = s->succeeded > 0 ? s->succeeded : std::nan("");
+  for (double* v : {&m.acc, &m.acc_med, &m.comp, &m.comp_med, &m.nc1, &m.nc1_med, &m.nc2,
+                    &m.nc2_med, &m.nc, &m.nc_med}) {
+    *v /= n;
+  }
+  s->depth = DepthMetrics();
+  s->depth.absrel = rel_n > 0 ? rel / rel_n : std::nan("");
+  s->depth.inlier_ratio = tau_n > 0 ? tau / tau_n : std::nan("");
+}
+
+}  // namespace
+
+SceneResult ScoreScene(DatasetKind kind, const EvalScene& truth, const align::Scene& prediction,
+                       const EvalOptions& options) {
+  SceneResult r = IsDepthBenchmark(kind) ? ScoreDepth(truth, prediction, options)
+                                         : ScoreReconstruction(truth, prediction, options);
+  r.scene = truth.name;
+  r.views = static_cast<int>(truth.images.size());
+  r.ok = true;
+  return r;
+}
+
+EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& reconstruct,
+                          const SceneProgress& progress) {
+  const std::unique_ptr<Dataset> dataset = Dataset::Open(options.dataset, options.data);
+  EvalSummary summary;
+  summary.dataset = options.dataset;
+  summary.method = options.method;
+  const fs::path out = options.out_dir.empty()
+                           ? fs::path()
+                           : fs::path(options.out_dir) / DatasetName(options.dataset);
+  if (!out.empty()) {
+    std::error_code ec;
+    fs::create_directories(out / "scenes", ec);
+    if (ec) Fail("cannot create ", (out / "scenes").string(), ": ", ec.message());
+  }
+  const int total = static_cast<int>(dataset->scenes().size());
+  for (int i = 0; i < total; ++i) {
+    const std::string& name = dataset->scenes()[i];
+    if (progress) progress(i, total, name, nullptr);
+    const auto start = std::chrono::steady_clock::now();
+    SceneResult r;
+    int views = 0;
+    try {
+      const EvalScene truth = dataset->Load(i);
+      views = static_cast<int>(truth.images.size());
+      const SceneContext context{options.dataset, name, i, total};
+      const align::Scene pred = reconstruct(truth.images, context);
+      r = ScoreScene(options.dataset, truth, pred, options);
+    } catch (const std::exception& e) {
+      r = SceneResult();
+      r.ok = false;
+      r.error = e.what();
+      r.error = r.error.substr(0, r.error.find('\n'));  // LibTorch messages carry backtraces
+    }
+    r.scene = name;
+    r.views = views;
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (r.ok) ++summary.succeeded;
+    summary.scenes.push_back(r);
+    if (!out.empty()) {
+      WriteFileAtomic((out / "scenes" / (SafeName(name) + ".json")).string(),
+                      io::DumpJsonWithInfinity(SceneJson(options.dataset, r)) + "\n");
+    }
+    if (progress) progress(i + 1, total, name, &summary.scenes.back());
+  }
+  Summarise(&summary);
+  if (!out.empty()) WriteSummary(summary, options.out_dir);
+  return summary;
+}
+
+std::string FormatTable(const EvalSummary& s) {
+  const bool depth = IsDepthBenchmark(s.dataset);
+  const size_t w0 = std::max<size_t>(12, s.method.size() + 2);
+  const int w = 8;
+  std::ostringstream t;
+  const std::string count =
+      " (" + std::to_string(s.succeeded) + "/" + std::to_string(s.scenes.size()) + " scenes)";
+  if (!depth) {
+    const ReconstructionMetrics& m = s.reconstruction;
+    t << "3D reconstruction (Table 1 layout)\n"
+      << Pad("", w0) << TableName(s.dataset) << count << "\n"
+      << Pad("", w0) << Pad("Acc", 2 * w) << Pad("Comp", 2 * w) << "NC\n"
+      << Pad("Method", w0) << Pad("Mean", w) << Pad("Med.", w) << Pad("Mean", w) << Pad("Med.", w)
+      << Pad("Mean", w) << "Med.\n"
+      << Pad(s.method, w0) << Cell(m.acc, 3, w) << Cell(m.acc_med, 3, w) << Cell(m.comp, 3, w)
+      << Cell(m.comp_med, 3, w) << Cell(m.nc, 3, w) << Cell(m.nc_med, 3, 0) << "\n";
+  } else {
+    const DepthMetrics& m = s.depth;
+    // One dataset per run: its average over datasets is itself.
+    t << "Multi-view depth (Table 2 layout)\n"
+      << Pad("", w0) << Pad(TableName(s.dataset) + count, 2 * w) << "AVG\n"
+      << Pad("Method", w0) << Pad("rel", w) << Pad("tau", w) << Pad("rel", w) << "tau\n"
+      << Pad(s.method, w0) << Cell(m.absrel, 1, w) << Cell(m.inlier_ratio, 1, w)
+      << Cell(m.absrel, 1, w) << Cell(m.inlier_ratio, 1, 0) << "\n";
+  }
+  for (const SceneResult& r : s.scenes) {
+    if (!r.ok) t << "failed: " << r.scene << ": " << r.error << "\n";
+  }
+  return t.str();
+}
+
+std::string ResultsCsv(const EvalSummary& s) {
+  const bool depth = IsDepthBenchmark(s.dataset);
+  std::ostringstream c;
+  c << "scene,views,seconds,"
+    << (depth ? "absrel,inliers103,scale,pixels"
+              : "acc,acc_med,comp,comp_med,nc1,nc1_med,nc2,nc2_med,nc,nc_med,icp_fitness")
+    << ",status\n";
+  c.precision(9);
+  for (const SceneResult& r : s.scenes) {
+    c << r.scene << "," << r.views << "," << r.seconds;
+    if (!r.ok) {
+      c << (depth ? ",,,," : ",,,,,,,,,,,");
+      std::string e = r.error;
+      for (char& ch : e) {
+        if (ch == '"') ch = '\'';
+      }
+      c << ",\"failed: " << e << "\"\n";
+      continue;
+    }
+    if (depth) {
+      c << "," << r.depth.absrel << "," << r.depth.inlier_ratio << "," << r.depth.scale << ","
+        << r.depth.pixels;
+    } else {
+      const ReconstructionMetrics& m = r.reconstruction;
+      for (double v : {m.acc, m.acc_med, m.comp, m.comp_med, m.nc1, m.nc1_med, m.nc2, m.nc2_med,
+                       m.nc, m.nc_med, m.icp_fitness}) {
+        c << "," << v;
+      }
+    }
+    c << ",ok\n";
+  }
+  return c.str();
+}
+
+void WriteSummary(const EvalSummary& s, const std::string& out_dir) {
+  const fs::path out = fs::path(out_dir) / DatasetName(s.dataset);
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  if (ec) Fail("cannot create ", out.string(), ": ", ec.message());
+  WriteFileAtomic((out / "results.csv").string(), ResultsCsv(s));
+  WriteFileAtomic((out / "table.txt").string(), FormatTable(s));
+  nlohmann::json j = {{"dataset", DatasetName(s.dataset)},
+                      {"method", s.method},
+                      {"scenes", s.scenes.size()},
+                      {"succeeded", s.succeeded}};
+  if (IsDepthBenchmark(s.dataset)) {
+    j.update({{"absrel", s.depth.absrel}, {"inliers103", s.depth.inlier_ratio}});
+  } else {
+    const ReconstructionMetrics& m = s.reconstruction;
+    j.update({{"acc", m.acc},
+              {"acc_med", m.acc_med},
+              {"comp", m.comp},
+              {"comp_med", m.comp_med},
+              {"nc1", m.nc1},
+              {"nc1_med", m.nc1_med},
+              {"nc2", m.nc2},
+              {"nc2_med", m.nc2_med},
+              {"nc", m.nc},
+              {"nc_med", m.nc_med}});
+  }
+  WriteFileAtomic((out / "summary.json").string(), io::DumpJsonWithInfinity(j) + "\n");
+}
+
+}  // namespace test3r::eval

@@ -1,0 +1,248 @@
+#include "test3r/eval/runner.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "test3r/eval/test_datasets.h"
+#include "test3r/model/weights.h"
+#include "test3r/recon/reconstruct.h"
+#include "test3r/synth/synth.h"
+#include "test3r/util/error.h"
+#include "test3r/util/fs.h"
+#include "test3r/util/testing.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::eval {
+namespace {
+
+class TempDir {
+ public:
+  TempDir() : path(test3r::testing::MakeTempDir("eval_run")) {}
+  ~TempDir() { fs::remove_all(path); }
+  std::string path;
+};
+
+std::string WriteSynthetic(const std::string& dir) {
+  synth::SynthOptions o;
+  o.scenes = 2;
+  o.views = 3;
+  o.width = 64;
+  o.height = 48;
+  o.seed = 3;
+  synth::WriteDataset(o, dir);
+  return dir;
+}
+
+at::Tensor PoseTensor(const Pose& p) {
+  return torch::from_blob(const_cast<double*>(p.data()), {4, 4}, torch::kFloat64)
+      .to(torch::kFloat32);
+}
+
+// A "reconstruction" that is the ground truth under a similarity (scale, rotation, shift): the
+// metrics must not see it.
+class GroundTruthStub {
+ public:
+  explicit GroundTruthStub(const Dataset& dataset) : dataset_(dataset) {}
+
+  align::Scene operator()(const SceneContext& ctx) const {
+    const EvalScene truth = dataset_.Load(ctx.index);
+    const double s = 0.37, c = std::cos(0.4), n = std::sin(0.4);
+    const Pose sim = {s * c, 0, s * n, 1.5, 0, s, 0, -2, -s * n, 0, s * c, 0.25, 0, 0, 0, 1};
+    const Pose rot = {c, 0, n, 1.5, 0, 1, 0, -2, -n, 0, c, 0.25, 0, 0, 0, 1};
+    align::Scene scene;
+    std::vector<at::Tensor> poses;
+    for (size_t i = 0; i < truth.images.size(); ++i) {
+      std::vector<float> world;
+      std::vector<uint8_t> valid;
+      DepthToWorld(truth.depths[i], truth.intrinsics[i], truth.poses[i], &world, &valid);
+      at::Tensor pts = torch::empty({truth.depths[i].rows, truth.depths[i].cols, 3});
+      float* p = pts.data_ptr<float>();
+      for (size_t k = 0; k < valid.size(); ++k) {
+        const Point3 q = Transform(sim, {world[3 * k], world[3 * k + 1], world[3 * k + 2]});
+        for (int a = 0; a < 3; ++a) p[3 * k + a] = static_cast<float>(q[a]);
+      }
+      scene.pts3d.push_back(pts);
+      scene.depthmaps.push_back(
+          torch::from_blob(truth.depths[i].data, {truth.depths[i].rows, truth.depths[i].cols})
+              .clone() *
+          s);
+      // The camera moves rigidly with the scene; its translation follows the scaled points.
+      Pose pose = truth.poses[i];
+      const Point3 centre = Transform(sim, {pose[3], pose[7], pose[11]});
+      Pose moved = rot;
+      for (int r = 0; r < 3; ++r) {
+        for (int k = 0; k < 3; ++k) {
+          moved[4 * r + k] =
+              rot[4 * r] * pose[k] + rot[4 * r + 1] * pose[4 + k] + rot[4 * r + 2] * pose[8 + k];
+        }
+        moved[4 * r + 3] = centre[r];
+      }
+      poses.push_back(PoseTensor(moved));
+    }
+    scene.poses_c2w = torch::stack(poses);
+    return scene;
+  }
+
+ private:
+  const Dataset& dataset_;
+};
+
+TEST(Runner, PerfectReconstructionScoresZeroAndAFailingSceneIsReported) {
+  TempDir d;
+  EvalOptions o;
+  o.dataset = DatasetKind::kSynthetic;
+  o.data.root = WriteSynthetic(d.path + "/data");
+  o.data.size = 128;
+  o.out_dir = d.path + "/out";
+  o.method = "stub";
+  const std::unique_ptr<Dataset> dataset = Dataset::Open(o.dataset, o.data);
+  const GroundTruthStub stub(*dataset);
+  std::vector<std::string> seen;
+  const EvalSummary s = RunEvaluation(
+      o,
+      [&](std::vector<image::Image> images, const SceneContext& ctx) {
+        EXPECT_EQ(images.size(), 3u);
+        EXPECT_EQ(ctx.total, 2);
+        if (ctx.index == 1) throw Error("stub failure on purpose");
+        return stub(ctx);
+      },
+      [&](int, int total, const std::string& scene, const SceneResult* r) {
+        EXPECT_EQ(total, 2);
+        seen.push_back(scene + (r ? (r->ok ? " ok" : " failed") : ""));
+      });
+  EXPECT_EQ(seen, (std::vector<std::string>{"scene_000/seq-01", "scene_000/seq-01 ok",
+                                            "scene_001/seq-01", "scene_001/seq-01 failed"}));
+  ASSERT_EQ(s.scenes.size(), 2u);
+  EXPECT_EQ(s.succeeded, 1);
+  const ReconstructionMetrics& m = s.scenes[0].reconstruction;
+  EXPECT_LT(m.acc, 1e-4);
+  EXPECT_LT(m.comp_med, 1e-4);
+  EXPECT_GT(m.nc, 0.999);
+  EXPECT_EQ(s.scenes[1].error, "stub failure on purpose");
+  EXPECT_DOUBLE_EQ(s.reconstruction.acc, m.acc);  // the mean over the scenes that succeeded
+
+  const std::string table = FormatTable(s);
+  EXPECT_NE(table.find("Synthetic (1/2 scenes)"), std::string::npos) << table;
+  EXPECT_NE(table.find("Method      Mean    Med.    Mean    Med.    Mean    Med."),
+            std::string::npos)
+      << table;
+  EXPECT_NE(table.find("stub        0.000   0.000   0.000   0.000   1.000   1.000"),
+            std::string::npos)
+      << table;
+  EXPECT_NE(table.find("failed: scene_001/seq-01: stub failure on purpose"), std::string::npos);
+  const std::string csv = ReadFile(o.out_dir + "/synthetic/results.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
+  EXPECT_NE(csv.find("scene_001/seq-01,3,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\"failed: stub failure on purpose\""), std::string::npos) << csv;
+  EXPECT_TRUE(fs::exists(o.out_dir + "/synthetic/scenes/scene_000_seq-01.json"));
+  EXPECT_NE(ReadFile(o.out_dir + "/synthetic/scenes/scene_001_seq-01.json").find("\"ok\": false"),
+            std::string::npos);
+  EXPECT_TRUE(fs::exists(o.out_dir + "/synthetic/table.txt"));
+  EXPECT_NE(ReadFile(o.out_dir + "/synthetic/summary.json").find("\"succeeded\": 1"),
+            std::string::npos);
+}
+
+TEST(Runner, DepthBenchmarkAlignsTheKeyViewByTheMedian) {
+  TempDir d;
+  testing::WriteDtu(d.path);
+  // The second sample's ground truth at half the image's resolution (the value at each half-size
+  // pixel's centre): it is compared through the original image's pixels.
+  cv::Mat half(60, 80, CV_32FC1);
+  for (int y = 0; y < 60; ++y) {
+    for (int x = 0; x < 80; ++x) {
+      half.at<float>(y, x) = static_cast<float>(testing::DtuDepthMm(2 * x + 0.5, 2 * y + 0.5));
+    }
+  }
+  WriteFileAtomic(d.path + "/scan1/gt_depths/00000002.pfm", PfmBytes(half));
+  EvalOptions o;
+  o.dataset = DatasetKind::kDtu;
+  o.data.root = d.path;
+  o.data.size = 128;
+  o.method = "stub";
+  // The key view's ground truth sampled at the network pixels, times 3 (median alignment undoes
+  // it); the other views get nothing useful.
+  const EvalSummary s = RunEvaluation(o, [](std::vector<image::Image> images, const SceneContext&) {
+    align::Scene scene;
+    for (const image::Image& im : images) {
+      at::Tensor depth = torch::full({im.height, im.width}, 7.0f);
+      for (int r = 0; r < im.height; ++r) {
+        for (int c = 0; c < im.width; ++c) {
+          const int x = static_cast<int>(std::floor((c + 0.5 + im.crop_x) / im.scale_x));
+          const int y = static_cast<int>(std::floor((r + 0.5 + im.crop_y) / im.scale_y));
+          depth[r][c] = 3 * testing::DtuDepthMm(x, y) / 1000;
+        }
+      }
+      scene.depthmaps.push_back(depth);
+    }
+    return scene;
+  });
+  ASSERT_EQ(s.succeeded, 2) << s.scenes[0].error;
+  for (const SceneResult& r : s.scenes) {
+    EXPECT_LT(r.depth.absrel, 0.2) << r.scene;  // nearest-neighbour resampling of a ramp
+    EXPECT_GT(r.depth.inlier_ratio, 99.9) << r.scene;
+    EXPECT_NEAR(r.depth.scale, 1.0 / 3, 1e-3);
+  }
+  EXPECT_EQ(s.scenes[0].depth.pixels, 160u * 120 - 1);  // all but the inf pixel
+  EXPECT_EQ(s.scenes[1].depth.pixels, 80u * 60);
+  const std::string table = FormatTable(s);
+  EXPECT_NE(table.find("DTU (2/2 scenes)"), std::string::npos) << table;
+  EXPECT_NE(table.find("Method      rel     tau     rel     tau"), std::string::npos) << table;
+  EXPECT_NE(table.find("stub        0.0     100.0   0.0     100.0"), std::string::npos) << table;
+}
+
+TEST(Runner, ScoreSceneRejectsMismatchedReconstructions) {
+  EvalScene truth;
+  truth.images.resize(2);
+  truth.depths = {cv::Mat(4, 4, CV_32FC1, cv::Scalar(1)), cv::Mat(4, 4, CV_32FC1, cv::Scalar(1))};
+  truth.intrinsics.assign(2, Intrinsics{2, 0, 2, 0, 2, 2, 0, 0, 1});
+  truth.poses.assign(2, IdentityPose());
+  align::Scene pred;
+  pred.pts3d = {torch::zeros({4, 4, 3})};
+  pred.poses_c2w = torch::eye(4).unsqueeze(0);
+  EXPECT_THROW(ScoreScene(DatasetKind::kSevenScenes, truth, pred, EvalOptions()), Error);
+  pred.pts3d = {torch::zeros({4, 4, 3}), torch::zeros({4, 5, 3})};
+  pred.poses_c2w = torch::eye(4).repeat({2, 1, 1});
+  EXPECT_THROW(ScoreScene(DatasetKind::kSevenScenes, truth, pred, EvalOptions()), Error);
+}
+
+// The real pipeline (network + alignment) end to end on two tiny synthetic scenes with a small
+// random model: the numbers mean nothing, the run and the table must be well formed.
+TEST(Runner, EndToEndWithASmallRandomModel) {
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  TempDir d;
+  model::Dust3r net =
+      model::RandomModel(model::ReadConfigFile(std::string(source) + "/configs/small_random.json"));
+  recon::ReconstructOptions ro;
+  ro.size = 128;
+  ro.align.niter = 20;
+  ro.focal = 110;  // a random network's points make the focal estimate NaN
+  ro.align.schedule = "linear";
+  EvalOptions o;
+  o.dataset = DatasetKind::kSynthetic;
+  o.data.root = WriteSynthetic(d.path + "/data");
+  o.data.size = 128;
+  o.out_dir = d.path + "/out";
+  o.method = "random";
+  const EvalSummary s =
+      RunEvaluation(o, [&](std::vector<image::Image> images, const SceneContext&) {
+        return recon::ReconstructImages(net, std::move(images), ro).scene;
+      });
+  ASSERT_EQ(s.succeeded, 2) << s.scenes[0].error << " / " << s.scenes[1].error;
+  for (const SceneResult& r : s.scenes) {
+    EXPECT_TRUE(std::isfinite(r.reconstruction.acc) && r.reconstruction.acc > 0);
+    EXPECT_TRUE(r.reconstruction.nc >= 0 && r.reconstruction.nc <= 1);
+    EXPECT_EQ(r.reconstruction.gt_points, 3u * 128 * 96);
+  }
+  const std::string table = FormatTable(s);
+  EXPECT_NE(table.find("Synthetic (2/2 scenes)"), std::string::npos) << table;
+  EXPECT_NE(table.find("random "), std::string::npos) << table;
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 5) << table;
+}
+
+}  // namespace
+}  // namespace test3r::eval
