@@ -127,5 +127,32 @@ TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
   EXPECT_NE(r.err.find("unknown dataset 'nope'"), std::string::npos) << r.err;
 }
 
+TEST_F(CliTest, EvalWithTestTimeTrainingSavesAndReloadsPrompts) {
+  REQUIRE_CLI();
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  const std::string data = dir_ + "/data";
+  CliRun r = Cli(
+      dir_, "synth --out " + data + " --scenes 1 --views 3 --seed 5 --width 64 " + "--height 48");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  const std::string base = "eval --dataset synthetic --root " + data + " --random-init " + source +
+                           "/configs/small_random.json --size 64 --niter 5 --threads 2 ";
+  r = Cli(dir_, base + "--ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 6 " +
+                    "--save-prompts " + dir_ + "/prompts --out " + dir_ + "/ttt");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("Test3R consistency |X1 - X2| over the triplets, mean of 1 scenes"),
+            std::string::npos)
+      << r.out;
+  EXPECT_TRUE(fs::exists(dir_ + "/ttt/synthetic/ttt.csv"));
+  ASSERT_TRUE(fs::exists(dir_ + "/prompts/scene_000_seq-01.safetensors"));
+  r = Cli(dir_, base + "--load-prompts " + dir_ + "/prompts --out " + dir_ + "/loaded");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("Synthetic (1/1 scenes)"), std::string::npos) << r.out;
+  r = Cli(dir_, base + "--load-prompts " + dir_ + "/nowhere --out " + dir_ + "/bad");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("--load-prompts " + dir_ + "/nowhere: not a directory"), std::string::npos)
+      << r.err;
+}
+
 }  // namespace
 }  // namespace test3r::eval

@@ -218,6 +218,34 @@ TEST_F(ReconstructCli, BadInputsFailCleanly) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+TEST_F(ReconstructCli, TestTimeTrainingSavesPromptsThatLoadBack) {
+  const std::string prompts = dir_ + "/prompts.safetensors";
+  const std::string ttt = " --ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 4 ";
+  Result r = RunCli(Base() + Images() + ttt + "--niter 5 --out " + dir_ + "/out_ttt" +
+                    " --save-prompts " + prompts);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("consistency |X1 - X2| over the triplet set: before"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("wrote the tuned prompts to"), std::string::npos) << r.out;
+  ASSERT_TRUE(fs::exists(prompts));
+  r = RunCli(Base() + Images() + " --niter 5 --load-prompts " + prompts + " --out " + dir_ +
+             "/out_loaded");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_TRUE(fs::exists(dir_ + "/out_loaded/scene.npz"));
+
+  ExpectOneLineError(
+      RunCli(Base() + Images() + " --save-prompts " + prompts + " --out " + dir_ + "/o1"),
+      "--save-prompts needs --ttt");
+  ExpectOneLineError(
+      RunCli(Base() + Images() + ttt + "--load-prompts " + prompts + " --out " + dir_ + "/o2"),
+      "give --ttt or --load-prompts, not both");
+  ExpectOneLineError(RunCli(Base() + Images() + " --load-prompts " + dir_ + "/none.safetensors" +
+                            " --out " + dir_ + "/o3"),
+                     "none.safetensors");
+  EXPECT_FALSE(fs::exists(dir_ + "/o1/scene.npz"));
+  EXPECT_FALSE(fs::exists(dir_ + "/o3/scene.npz"));
+}
+
 TEST_F(ReconstructCli, HelpShowsTheDefaults) {
   const Result r = RunCli("reconstruct --help");
   EXPECT_EQ(r.rc, 0);

@@ -152,5 +152,37 @@ TEST(ModelArchitecture, PortraitAndMixedSizesRunUntransposed) {
   EXPECT_GE(out.view2.conf.min().item<float>(), 1.0f);
 }
 
+// MASt3R checkpoints (catmlp+dpt head with local features, pts3d+desc output) load with their own
+// parameter names; the descriptor branch is read and kept, the pointmap path is DUSt3R's.
+TEST(ModelLoading, MastrLayoutRandomModelRoundTrips) {
+  ModelConfig c = ModelConfig::FromJson({{"enc_embed_dim", 32},
+                                         {"enc_depth", 4},
+                                         {"enc_num_heads", 2},
+                                         {"dec_embed_dim", 32},
+                                         {"dec_depth", 4},
+                                         {"dec_num_heads", 2},
+                                         {"pos_embed", "RoPE100"},
+                                         {"head_type", "catmlp+dpt"},
+                                         {"output_mode", "pts3d+desc24"},
+                                         {"two_confs", true},
+                                         {"landscape_only", false}},
+                                        "mast3r-like");
+  Dust3r model = RandomModel(c, 3);
+  const auto names = model->named_parameters(true);
+  EXPECT_NE(names.find("downstream_head1.head_local_features.fc1.weight"), nullptr);
+  EXPECT_NE(names.find("downstream_head2.dpt.head.4.weight"), nullptr);
+  const std::string dir = testing::MakeTempDir("mast3r_layout");
+  SaveModel(model, dir);
+  Dust3r loaded = LoadModel(dir);
+  EXPECT_EQ(loaded->config().local_feat_dim, 24);
+  EXPECT_TRUE(loaded->config().two_confs);
+  torch::NoGradGuard no_grad;
+  const at::Tensor a = torch::rand({1, 3, 32, 48}) * 2 - 1, b = torch::rand({1, 3, 32, 48}) * 2 - 1;
+  const PairOutput x = model->forward(a, b), y = loaded->forward(a, b);
+  EXPECT_EQ(x.view1.pts3d.sizes(), (std::vector<int64_t>{1, 32, 48, 3}));
+  EXPECT_TRUE(torch::equal(x.view1.pts3d, y.view1.pts3d));
+  EXPECT_TRUE(torch::equal(x.view2.conf, y.view2.conf));
+}
+
 }  // namespace
 }  // namespace test3r::model

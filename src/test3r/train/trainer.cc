@@ -1,0 +1,236 @@
+#include "test3r/train/trainer.h"
+
+#include <torch/torch.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "test3r/align/global_aligner.h"
+#include "test3r/io/json.h"
+#include "test3r/model/weights.h"
+#include "test3r/train/loss.h"
+#include "test3r/util/error.h"
+#include "test3r/util/fs.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::train {
+namespace {
+
+constexpr const char* kStateFile = "trainer_state.json";
+constexpr const char* kOptimizerFile = "optimizer.pt";
+constexpr const char* kLossCsv = "loss.csv";
+
+std::string LossCsv(const std::vector<StepLog>& log) {
+  std::ostringstream out;
+  out.precision(9);
+  out << "step,lr,loss,regr1,regr2,seconds\n";
+  for (const auto& s : log) {
+    out << s.step << ',' << s.lr << ',' << s.loss << ',' << s.regr1 << ',' << s.regr2 << ','
+        << s.seconds << '\n';
+  }
+  return out.str();
+}
+
+// Upstream's param_groups_weight_decay: no decay for biases and other 1-D tensors (norms).
+torch::optim::AdamW MakeOptimizer(model::Dust3r& model, const TrainOptions& o) {
+  std::vector<at::Tensor> decay, no_decay;
+  for (const auto& p : model->named_parameters(true)) {
+    if (!p.value().requires_grad()) continue;
+    const std::string& name = p.key();
+    const bool is_bias = name.size() >= 5 && name.compare(name.size() - 5, 5, ".bias") == 0;
+    (p.value().dim() <= 1 || is_bias ? no_decay : decay).push_back(p.value());
+  }
+  auto options = [&](double wd) {
+    return std::make_unique<torch::optim::AdamWOptions>(
+        torch::optim::AdamWOptions(o.lr).betas({o.beta1, o.beta2}).weight_decay(wd));
+  };
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(decay, options(o.weight_decay));
+  groups.emplace_back(no_decay, options(0.0));
+  return torch::optim::AdamW(groups, torch::optim::AdamWOptions(o.lr));
+}
+
+void SaveCheckpoint(model::Dust3r& model, torch::optim::AdamW& optimizer, int step,
+                    const std::mt19937_64& rng, const std::vector<StepLog>& log,
+                    const TrainOptions& o, bool half) {
+  model::SaveModel(model, o.out_dir, half);
+  const std::string optimizer_path = (fs::path(o.out_dir) / kOptimizerFile).string();
+  WriteFileAtomic(optimizer_path, [&](const std::string& tmp) { torch::save(optimizer, tmp); });
+  std::ostringstream rng_state;
+  rng_state << rng;
+  nlohmann::json state = {{"step", step},     {"rng", rng_state.str()},
+                          {"steps", o.steps}, {"batch", o.batch},
+                          {"lr", o.lr},       {"seed", o.seed}};
+  WriteFileAtomic((fs::path(o.out_dir) / kStateFile).string(), state.dump(2) + "\n");
+  WriteFileAtomic((fs::path(o.out_dir) / kLossCsv).string(), LossCsv(log));
+  WriteFileAtomic((fs::path(o.out_dir) / "loss.png").string(), PlotLossPng(log));
+}
+
+}  // namespace
+
+double TrainOptions::LearningRate(int step) const {
+  if (step < warmup_steps) return lr * (step + 1) / warmup_steps;
+  const double span = std::max(1, steps - warmup_steps);
+  const double t = std::min(1.0, (step - warmup_steps) / span);
+  return min_lr + (lr - min_lr) * 0.5 * (1.0 + std::cos(M_PI * t));
+}
+
+std::vector<StepLog> ReadLossCsv(const std::string& path) {
+  std::istringstream in(ReadFile(path));
+  std::string line;
+  std::vector<StepLog> log;
+  std::getline(in, line);
+  if (line.rfind("step,lr,loss", 0) != 0) Fail(path, ": not a loss.csv (header ", line, ")");
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    StepLog s;
+    char c1, c2, c3, c4, c5;
+    std::istringstream row(line);
+    if (!(row >> s.step >> c1 >> s.lr >> c2 >> s.loss >> c3 >> s.regr1 >> c4 >> s.regr2 >> c5 >>
+          s.seconds)) {
+      Fail(path, ": bad row '", line, "'");
+    }
+    log.push_back(s);
+  }
+  return log;
+}
+
+TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOptions& o, bool resume,
+                  const TrainProgress& progress) {
+  if (o.steps <= 0) Fail("--steps must be positive, got ", o.steps);
+  if (o.batch <= 0) Fail("--batch must be positive, got ", o.batch);
+  if (!(o.lr > 0)) Fail("--lr must be positive, got ", o.lr);
+  if (o.out_dir.empty()) Fail("train: no output directory");
+  std::error_code ec;
+  fs::create_directories(o.out_dir, ec);
+  if (ec) Fail("cannot create directory ", o.out_dir, ": ", ec.message());
+
+  torch::AutoGradMode grad_mode(true);  // also under a caller's NoGradGuard
+  align::TuneMallocForTensorLoops();    // the same large blocks are reallocated every step
+  const torch::Device device = model->parameters().front().device();
+  for (auto& p : model->parameters()) p.set_requires_grad(true);
+  model->train();
+  torch::optim::AdamW optimizer = MakeOptimizer(model, o);
+  std::mt19937_64 rng(o.seed);
+  TrainResult result;
+  std::vector<StepLog> log;
+  if (resume) {
+    const fs::path dir(o.out_dir);
+    if (!fs::exists(dir / kStateFile)) Fail(o.out_dir, ": no ", kStateFile, " to resume from");
+    model::Dust3r saved = model::LoadModel(o.out_dir);
+    {
+      torch::NoGradGuard no_grad;
+      auto target = model->named_parameters(true);
+      for (const auto& p : saved->named_parameters(true)) {
+        target[p.key()].copy_(p.value().to(target[p.key()].options()));
+      }
+    }
+    torch::load(optimizer, (dir / kOptimizerFile).string());
+    const nlohmann::json state = io::ReadJsonFile((dir / kStateFile).string());
+    result.first_step = state.at("step").get<int>();
+    std::istringstream rng_state(state.at("rng").get<std::string>());
+    rng_state >> rng;
+    log = ReadLossCsv((dir / kLossCsv).string());
+    log.resize(std::min<size_t>(log.size(), result.first_step));
+  }
+
+  if (result.first_step >= o.steps) {
+    Fail(o.out_dir, ": already trained for ", result.first_step, " steps (--steps ", o.steps, ")");
+  }
+
+  const auto start = std::chrono::steady_clock::now();
+  for (int step = result.first_step; step < o.steps; ++step) {
+    const double lr = o.LearningRate(step);
+    for (auto& group : optimizer.param_groups()) {
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    }
+    PairBatch batch = data.Sample(o.batch, rng);
+    const model::PairOutput out = model->forward(batch.image1.to(device), batch.image2.to(device));
+    const PairLossTerms loss = ConfRegr3dLoss(
+        out.view1.pts3d, out.view1.conf, out.view2.pts3d, out.view2.conf, batch.gt_pts1.to(device),
+        batch.gt_pts2.to(device), batch.valid1.to(device), batch.valid2.to(device), o.alpha);
+    optimizer.zero_grad();
+    loss.total.backward();
+    StepLog entry;
+    entry.step = step + 1;
+    entry.lr = lr;
+    entry.loss = loss.total.item<double>();
+    if (!std::isfinite(entry.loss)) {
+      Fail("training diverged at step ", entry.step, " (loss ", entry.loss, "); lower --lr");
+    }
+    optimizer.step();
+    entry.regr1 = loss.regr1;
+    entry.regr2 = loss.regr2;
+    entry.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    log.push_back(entry);
+    result.log.push_back(entry);
+    if (progress) progress(entry, o.steps);
+    const bool last = step + 1 == o.steps;
+    if (last || (o.save_every > 0 && (step + 1) % o.save_every == 0)) {
+      SaveCheckpoint(model, optimizer, step + 1, rng, log, o, last && o.half_precision);
+    }
+  }
+  model->eval();
+  for (auto& p : model->parameters()) p.set_requires_grad(false);
+  return result;
+}
+
+std::string PlotLossPng(const std::vector<StepLog>& log) {
+  const int width = 800, height = 400, left = 70, right = 20, top = 20, bottom = 50;
+  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  std::vector<double> smooth(log.size());
+  double running = 0;
+  for (size_t i = 0; i < log.size(); ++i) {
+    running += log[i].loss - (i >= 50 ? log[i - 50].loss : 0.0);
+    smooth[i] = running / std::min<size_t>(i + 1, 50);
+  }
+  // The confidence term makes the loss negative once predictions are good: plot loss - min + eps
+  // on a log axis would hide that, so use a linear axis over the smoothed range.
+  double lo = 1e30, hi = -1e30;
+  for (size_t i = 0; i < log.size(); ++i) {
+    lo = std::min(lo, std::min(smooth[i], log[i].loss));
+    hi = std::max(hi, smooth[i]);
+  }
+  if (log.empty()) lo = 0, hi = 1;
+  if (hi <= lo) hi = lo + 1;
+  const int last_step = log.empty() ? 1 : log.back().step;
+  auto to_px = [&](int step, double v) {
+    const double x = left + (width - left - right) * static_cast<double>(step) / last_step;
+    const double clamped = std::min(hi, std::max(lo, v));
+    const double y = top + (height - top - bottom) * (hi - clamped) / (hi - lo);
+    return cv::Point(static_cast<int>(x), static_cast<int>(y));
+  };
+  cv::rectangle(img, {left, top}, {width - right, height - bottom}, cv::Scalar(0, 0, 0), 1);
+  for (int k = 0; k <= 4; ++k) {
+    const double v = lo + (hi - lo) * k / 4;
+    const cv::Point p = to_px(0, v);
+    char label[32];
+    std::snprintf(label, sizeof(label), "%.3f", v);
+    cv::putText(img, label, {4, p.y + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0));
+    cv::line(img, {left, p.y}, {width - right, p.y}, cv::Scalar(220, 220, 220), 1);
+  }
+  for (size_t i = 1; i < log.size(); ++i) {
+    cv::line(img, to_px(log[i - 1].step, log[i - 1].loss), to_px(log[i].step, log[i].loss),
+             cv::Scalar(235, 200, 170), 1);
+  }
+  for (size_t i = 1; i < log.size(); ++i) {
+    cv::line(img, to_px(log[i - 1].step, smooth[i - 1]), to_px(log[i].step, smooth[i]),
+             cv::Scalar(150, 60, 0), 2, cv::LINE_AA);
+  }
+  char caption[96];
+  std::snprintf(caption, sizeof(caption), "training loss (ConfLoss), steps 1..%d", last_step);
+  cv::putText(img, caption, {left, height - 18}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(0, 0, 0));
+  std::vector<uchar> png;
+  cv::imencode(".png", img, png);
+  return std::string(png.begin(), png.end());
+}
+
+}  // namespace test3r::train
