@@ -12,9 +12,12 @@ WEIGHTS=models/test3r_small
 # are data seed 2 and are not part of this table.
 $T3R synth --out "$OUT/test_scenes" --scenes 10 --views 5 --seed 3 --style pastel --focal-range 1.2,1.6
 # Test3R settings chosen on the validation scenes (docs/results.md).
-TTT=(--ttt --ttt-lr "${TTT_LR:-1e-4}" --ttt-epochs "${TTT_EPOCHS:-1}" --distinct-sources)
+TTT=(--ttt --ttt-lr "${TTT_LR:-1e-3}" --ttt-epochs "${TTT_EPOCHS:-1}" --distinct-sources)
 common=(--dataset synthetic --root "$OUT/test_scenes" --weights $WEIGHTS --size 128 "$@")
 $T3R eval "${common[@]}" --out "$OUT/dust3r" --method DUSt3R-small
 $T3R eval "${common[@]}" --out "$OUT/test3r" --method Test3R "${TTT[@]}"
 $T3R eval "${common[@]}" --out "$OUT/test3r_s" --method Test3R-S "${TTT[@]}" --shallow
-for m in dust3r test3r test3r_s; do cat "$OUT/$m/synthetic/table.txt"; done
+# The paper's default learning rate, for comparison.
+$T3R eval "${common[@]}" --out "$OUT/test3r_paper_lr" --method Test3R-lr1e-5 --ttt --ttt-lr 1e-5 \
+  --distinct-sources
+for m in dust3r test3r test3r_s test3r_paper_lr; do cat "$OUT/$m/synthetic/table.txt"; done

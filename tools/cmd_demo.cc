@@ -38,9 +38,10 @@ struct DemoArgs {
   model::RuntimeOptions runtime;
 };
 
+// Chosen on the validation scenes of docs/results.md (data seed 2), not on the test scenes.
 void SetDemoTuneDefaults(ttt::TuneOptions* o) {
   o->lr = 1e-3;
-  o->epochs = 2;
+  o->epochs = 1;
   o->accum = 2;
   o->prompt_length = 32;
   o->triplets.distinct_sources = true;

@@ -65,7 +65,7 @@ void ExpectOneLineError(const Result& r, const std::string& fragment) {
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
-// (Random weights give NaN cameras: cameras.json then holds Python's NaN tokens.)
+// (Random weights can give non-finite cameras: cameras.json then holds Python's NaN tokens.)
 nlohmann::json Cameras(const std::string& dir) {
   return test3r::io::ReadJsonFile(dir + "/cameras.json");
 }

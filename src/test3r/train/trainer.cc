@@ -191,8 +191,7 @@ std::string PlotLossPng(const std::vector<StepLog>& log) {
     running += log[i].loss - (i >= 50 ? log[i - 50].loss : 0.0);
     smooth[i] = running / std::min<size_t>(i + 1, 50);
   }
-  // The confidence term makes the loss negative once predictions are good: plot loss - min + eps
-  // on a log axis would hide that, so use a linear axis over the smoothed range.
+  // Linear axis: the confidence term makes the loss negative once predictions are confident.
   double lo = 1e30, hi = -1e30;
   for (size_t i = 0; i < log.size(); ++i) {
     lo = std::min(lo, std::min(smooth[i], log[i].loss));

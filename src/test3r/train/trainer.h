@@ -55,7 +55,7 @@ using TrainProgress = std::function<void(const StepLog& step, int total)>;
 TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOptions& options,
                   bool resume = false, const TrainProgress& progress = {});
 
-// loss.png: the per-step loss (light) and its running mean over 50 steps (dark), log scale.
+// loss.png: the per-step loss (light) and its running mean over 50 steps (dark), linear axis.
 std::string PlotLossPng(const std::vector<StepLog>& log);
 
 // The losses of loss.csv (for resume, and for tests).
