@@ -1,10 +1,12 @@
 // test3r demo: renders a held-out synthetic scene (a style and focal range the bundled model never
-// saw in training), reconstructs it with the bundled small DUSt3R without and with Test3R, scores
-// both against the ground truth and writes both reconstructions.
+// saw in training), reconstructs it with the bundled small DUSt3R without Test3R, with Test3R
+// (deep prompts) and with Test3R-S (shallow), scores each against the ground truth and writes
+// each reconstruction.
 
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "commands.h"
@@ -49,7 +51,7 @@ void SetDemoTuneDefaults(ttt::TuneOptions* o) {
 
 std::string Row(const std::string& method, const eval::ReconstructionMetrics& m) {
   std::ostringstream s;
-  s << std::left << std::setw(16) << method << std::right << std::fixed << std::setprecision(4);
+  s << std::left << std::setw(18) << method << std::right << std::fixed << std::setprecision(4);
   for (double v : {m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med}) s << std::setw(9) << v;
   return s.str() + "\n";
 }
@@ -85,30 +87,37 @@ void RunDemo(DemoArgs& a) {
             << a.style << ", focal " << a.focal_range[0] << "-" << a.focal_range[1]
             << " image widths, seed " << a.scene_seed << " -> " << scene_dir << "\n";
 
-  // 2. Reconstruct twice: the network as it is, then with prompts tuned on this scene.
+  // 2. Reconstruct three times: the network as it is, then with deep (Test3R) and shallow
+  // (Test3R-S) prompts tuned on this scene, each from fresh zero prompts.
   recon::ReconstructOptions recon;
   recon.size = width;
   recon.align.schedule = "linear";  // Test3R's evaluation setting
   eval::EvalOptions scoring;
   scoring.dataset = eval::DatasetKind::kSynthetic;
-  const ttt::TuneOptions tune = ResolveTuneFlags(a.tune);
   std::string table;
   std::ostringstream header;
-  header << std::left << std::setw(16) << "method" << std::right;
+  header << std::left << std::setw(18) << "method" << std::right;
   for (const char* c : {"Acc", "Acc-med", "Comp", "Comp-med", "NC", "NC-med"})
     header << std::setw(9) << c;
-  for (const bool with_ttt : {false, true}) {
-    const std::string name = with_ttt ? "test3r" : "dust3r";
+  struct Run {
+    std::string dir, label;
+    std::optional<model::PromptVariant> variant;
+  };
+  const std::vector<Run> runs = {{"dust3r", "DUSt3R", std::nullopt},
+                                 {"test3r", "DUSt3R + Test3R", model::PromptVariant::kDeep},
+                                 {"test3r_s", "DUSt3R + Test3R-S", model::PromptVariant::kShallow}};
+  for (const Run& run : runs) {
     recon::ReconstructHooks hooks;
-    ttt::TuneResult tuned;
-    if (with_ttt) {
-      std::cout << "Test3R: " << (tune.variant == model::PromptVariant::kDeep ? "deep" : "shallow")
-                << " prompts, Np " << tune.prompt_length << ", lr " << tune.lr << ", "
-                << tune.epochs << " epoch(s)\n";
-      hooks.before_inference = [&](model::Dust3r& model, const std::vector<image::Image>& views) {
+    if (run.variant) {
+      ttt::TuneOptions tune = ResolveTuneFlags(a.tune);
+      tune.variant = *run.variant;
+      std::cout << run.label << ": " << model::ToString(tune.variant) << " prompts, Np "
+                << tune.prompt_length << ", lr " << tune.lr << ", " << tune.epochs << " epoch(s)\n";
+      hooks.before_inference = [tune](model::Dust3r& model,
+                                      const std::vector<image::Image>& views) {
         std::vector<at::Tensor> tensors;
         for (const auto& v : views) tensors.push_back(v.tensor);
-        tuned = RunTuning(model, tensors, tune);
+        RunTuning(model, tensors, tune);
       };
     }
     net->clear_prompts();
@@ -117,18 +126,18 @@ void RunDemo(DemoArgs& a) {
     const eval::SceneResult score =
         eval::ScoreScene(eval::DatasetKind::kSynthetic, truth, r.scene, scoring);
     if (!score.ok) {
-      std::cerr << name << ": the reconstruction cannot be scored: " << score.error << "\n";
-      table += std::string(with_ttt ? "DUSt3R + Test3R" : "DUSt3R") + "  (failed)\n";
+      std::cerr << run.label << ": the reconstruction cannot be scored: " << score.error << "\n";
+      table += run.label + "  (failed)\n";
       continue;
     }
     exporter::ExportOptions exports;
     exports.colmap = false;
-    const std::string dir = (fs::path(a.out) / name).string();
+    const std::string dir = (fs::path(a.out) / run.dir).string();
     exporter::ExportScene(r.scene, r.images, dir, exports);
-    std::cout << name << ": " << std::setprecision(3)
+    std::cout << run.label << ": " << std::setprecision(3)
               << r.seconds.ttt + r.seconds.inference + r.seconds.alignment << " s -> " << dir
               << "/{scene.ply,scene.glb,cameras.json,...}\n";
-    table += Row(with_ttt ? "DUSt3R + Test3R" : "DUSt3R", score.reconstruction);
+    table += Row(run.label, score.reconstruction);
   }
   std::cout << "\n"
             << header.str() << "\n"
@@ -144,8 +153,8 @@ void RegisterDemo(CLI::App& app) {
   SetDemoTuneDefaults(&args->tune.options);
   CLI::App* cmd = app.add_subcommand(
       "demo",
-      "reconstruct a held-out synthetic scene with the bundled model, without and with "
-      "Test3R, and score both");
+      "reconstruct a held-out synthetic scene with the bundled model, without Test3R, with "
+      "Test3R and with Test3R-S, and score all three");
   cmd->add_option("--out", args->out, "output directory")->capture_default_str();
   cmd->add_option("--weights", args->weights, "model directory or file")->capture_default_str();
   cmd->add_option("--scene-seed", args->scene_seed, "seed of the rendered scene")

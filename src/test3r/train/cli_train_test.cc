@@ -65,9 +65,10 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("scene: 3 views 64x48"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("Acc"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("DUSt3R + Test3R"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("DUSt3R + Test3R "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("DUSt3R + Test3R-S"), std::string::npos) << r.out;
   for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
-                        "test3r/scene.ply", "test3r/cameras.json"})
+                        "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb"})
     EXPECT_TRUE(fs::exists(dir + "/demo/" + f)) << f;
 
   // Bad input: one line naming the problem, nothing written.
