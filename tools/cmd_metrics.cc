@@ -36,10 +36,6 @@ void RunMetrics(MetricsArgs& a) {
   a.options.icp = !a.no_icp;
   const std::vector<eval::Point3> pred = ReadCloud(a.pred), gt = ReadCloud(a.gt);
   const eval::ReconstructionMetrics m = eval::EvaluateReconstruction(pred, gt, a.options);
-  const std::pair<const char*, double> rows[] = {
-      {"acc", m.acc}, {"acc_med", m.acc_med}, {"comp", m.comp}, {"comp_med", m.comp_med},
-      {"nc1", m.nc1}, {"nc1_med", m.nc1_med}, {"nc2", m.nc2},   {"nc2_med", m.nc2_med},
-      {"nc", m.nc},   {"nc_med", m.nc_med}};
   std::printf("pred %zu points, gt %zu points", m.pred_points, m.gt_points);
   if (a.options.icp) {
     std::printf(", ICP (threshold %g): fitness %.6f, inlier rmse %.6g", a.options.icp_threshold,
@@ -47,9 +43,11 @@ void RunMetrics(MetricsArgs& a) {
   }
   std::printf("\n");
   nlohmann::json j;
-  for (const auto& [name, value] : rows) {
-    std::printf("  %-9s %.6f\n", name, value);
-    j[name] = value;
+  const auto values = m.TableMetrics();
+  for (size_t k = 0; k < values.size(); ++k) {
+    const char* name = eval::ReconstructionMetrics::kTableMetricNames[k];
+    std::printf("  %-9s %.6f\n", name, values[k]);
+    j[name] = values[k];
   }
   if (!a.json.empty()) {
     j["icp_fitness"] = m.icp_fitness;

@@ -16,6 +16,10 @@
 
 namespace test3r::eval {
 
+const std::array<const char*, ReconstructionMetrics::kNumTableMetrics>
+    ReconstructionMetrics::kTableMetricNames = {
+        "acc", "acc_med", "comp", "comp_med", "nc1", "nc1_med", "nc2", "nc2_med", "nc", "nc_med"};
+
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();

@@ -71,6 +71,17 @@ struct ReconstructionMetrics {
   double icp_fitness = 0, icp_inlier_rmse = 0;
   Pose icp_transform = IdentityPose();  // applied to pred before the metrics
   size_t pred_points = 0, gt_points = 0;
+
+  // The ten metrics of the tables, summaries and `test3r metrics --json`, with their names there,
+  // in that order: acc, acc_med, comp, comp_med, nc1, nc1_med, nc2, nc2_med, nc, nc_med.
+  static constexpr size_t kNumTableMetrics = 10;
+  static const std::array<const char*, kNumTableMetrics> kTableMetricNames;
+  std::array<double*, kNumTableMetrics> TableMetrics() {
+    return {&acc, &acc_med, &comp, &comp_med, &nc1, &nc1_med, &nc2, &nc2_med, &nc, &nc_med};
+  }
+  std::array<double, kNumTableMetrics> TableMetrics() const {
+    return {acc, acc_med, comp, comp_med, nc1, nc1_med, nc2, nc2_med, nc, nc_med};
+  }
 };
 
 // What the metrics were computed from, for inspection and parity tests.

@@ -19,6 +19,21 @@ namespace test3r::eval {
 
 namespace {
 
+nlohmann::json TableMetricsJson(const ReconstructionMetrics& m) {
+  nlohmann::json j;
+  const auto values = m.TableMetrics();
+  for (size_t k = 0; k < values.size(); ++k)
+    j[ReconstructionMetrics::kTableMetricNames[k]] = values[k];
+  return j;
+}
+
+std::string TableMetricsCsvHeader() {
+  std::string header;
+  for (const char* name : ReconstructionMetrics::kTableMetricNames)
+    header += (header.empty() ? "" : ",") + std::string(name);
+  return header;
+}
+
 at::Tensor Cpu(const at::Tensor& t) { return t.detach().to(at::kCPU, at::kFloat).contiguous(); }
 
 Pose PoseOf(const at::Tensor& t4x4) {
@@ -145,17 +160,8 @@ nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
               {"pixels", m.pixels}});
   } else {
     const ReconstructionMetrics& m = r.reconstruction;
-    j.update({{"acc", m.acc},
-              {"acc_med", m.acc_med},
-              {"comp", m.comp},
-              {"comp_med", m.comp_med},
-              {"nc1", m.nc1},
-              {"nc1_med", m.nc1_med},
-              {"nc2", m.nc2},
-              {"nc2_med", m.nc2_med},
-              {"nc", m.nc},
-              {"nc_med", m.nc_med},
-              {"icp_fitness", m.icp_fitness},
+    j.update(TableMetricsJson(m));
+    j.update({{"icp_fitness", m.icp_fitness},
               {"icp_inlier_rmse", m.icp_inlier_rmse},
               {"icp_transformation", m.icp_transform},
               {"pred_points", m.pred_points},
@@ -197,25 +203,14 @@ void Summarise(EvalSummary* s) {
   int rel_n = 0, tau_n = 0;
   for (const SceneResult& r : s->scenes) {
     if (!r.ok) continue;
-    const ReconstructionMetrics& x = r.reconstruction;
-    m.acc += x.acc;
-    m.acc_med += x.acc_med;
-    m.comp += x.comp;
-    m.comp_med += x.comp_med;
-    m.nc1 += x.nc1;
-    m.nc1_med += x.nc1_med;
-    m.nc2 += x.nc2;
-    m.nc2_med += x.nc2_med;
-    m.nc += x.nc;
-    m.nc_med += x.nc_med;
+    const auto sums = m.TableMetrics();
+    const auto values = r.reconstruction.TableMetrics();
+    for (size_t k = 0; k < sums.size(); ++k) *sums[k] += values[k];
     if (std::isfinite(r.depth.absrel)) rel += r.depth.absrel, ++rel_n;
     if (std::isfinite(r.depth.inlier_ratio)) tau += r.depth.inlier_ratio, ++tau_n;
   }
   const double n = s->succeeded > 0 ? s->succeeded : std::nan("");
-  for (double* v : {&m.acc, &m.acc_med, &m.comp, &m.comp_med, &m.nc1, &m.nc1_med, &m.nc2,
-                    &m.nc2_med, &m.nc, &m.nc_med}) {
-    *v /= n;
-  }
+  for (double* v : m.TableMetrics()) *v /= n;
   s->depth = DepthMetrics();
   s->depth.absrel = rel_n > 0 ? rel / rel_n : std::nan("");
   s->depth.inlier_ratio = tau_n > 0 ? tau / tau_n : std::nan("");
@@ -317,8 +312,7 @@ std::string ResultsCsv(const EvalSummary& s) {
   const bool depth = IsDepthBenchmark(s.dataset);
   std::ostringstream c;
   c << "scene,views,seconds,"
-    << (depth ? "absrel,inliers103,scale,pixels"
-              : "acc,acc_med,comp,comp_med,nc1,nc1_med,nc2,nc2_med,nc,nc_med,icp_fitness")
+    << (depth ? "absrel,inliers103,scale,pixels" : TableMetricsCsvHeader() + ",icp_fitness")
     << ",status\n";
   c.precision(9);
   for (const SceneResult& r : s.scenes) {
@@ -337,10 +331,8 @@ std::string ResultsCsv(const EvalSummary& s) {
         << r.depth.pixels;
     } else {
       const ReconstructionMetrics& m = r.reconstruction;
-      for (double v : {m.acc, m.acc_med, m.comp, m.comp_med, m.nc1, m.nc1_med, m.nc2, m.nc2_med,
-                       m.nc, m.nc_med, m.icp_fitness}) {
-        c << "," << v;
-      }
+      for (double v : m.TableMetrics()) c << "," << v;
+      c << "," << m.icp_fitness;
     }
     c << ",ok\n";
   }
@@ -361,17 +353,7 @@ void WriteSummary(const EvalSummary& s, const std::string& out_dir) {
   if (IsDepthBenchmark(s.dataset)) {
     j.update({{"absrel", s.depth.absrel}, {"inliers103", s.depth.inlier_ratio}});
   } else {
-    const ReconstructionMetrics& m = s.reconstruction;
-    j.update({{"acc", m.acc},
-              {"acc_med", m.acc_med},
-              {"comp", m.comp},
-              {"comp_med", m.comp_med},
-              {"nc1", m.nc1},
-              {"nc1_med", m.nc1_med},
-              {"nc2", m.nc2},
-              {"nc2_med", m.nc2_med},
-              {"nc", m.nc},
-              {"nc_med", m.nc_med}});
+    j.update(TableMetricsJson(s.reconstruction));
   }
   WriteFileAtomic((out / "summary.json").string(), io::DumpJsonWithInfinity(j) + "\n");
 }
