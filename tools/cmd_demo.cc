@@ -113,12 +113,7 @@ void RunDemo(DemoArgs& a) {
       tune.variant = *run.variant;
       std::cout << run.label << ": " << model::ToString(tune.variant) << " prompts, Np "
                 << tune.prompt_length << ", lr " << tune.lr << ", " << tune.epochs << " epoch(s)\n";
-      hooks.before_inference = [tune](model::Dust3r& model,
-                                      const std::vector<image::Image>& views) {
-        std::vector<at::Tensor> tensors;
-        for (const auto& v : views) tensors.push_back(v.tensor);
-        RunTuning(model, tensors, tune);
-      };
+      hooks.before_inference = TuningHook(tune);
     }
     net->clear_prompts();
     const recon::ReconstructResult r = recon::ReconstructImages(net, truth.images, recon, hooks);

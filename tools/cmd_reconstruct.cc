@@ -203,14 +203,7 @@ void RunReconstruct(ReconstructArgs& a) {
   std::optional<ProgressBar> infer_bar, align_bar;
   recon::ReconstructHooks hooks;
   ttt::TuneResult tuned;
-  if (a.ttt) {
-    hooks.before_inference = [&](model::Dust3r& model, const std::vector<image::Image>& views) {
-      std::vector<at::Tensor> tensors;
-      const auto device = model->parameters().front().device();
-      for (const auto& v : views) tensors.push_back(v.tensor.to(device));
-      tuned = RunTuning(model, tensors, tune);
-    };
-  }
+  if (a.ttt) hooks.before_inference = TuningHook(tune, &tuned);
   hooks.inference_progress = [&](int done, int total) {
     if (!infer_bar) infer_bar.emplace("inference", total);
     infer_bar->Update(done);

@@ -66,6 +66,17 @@ ttt::TuneResult RunTuning(model::Dust3r& net, const std::vector<at::Tensor>& ima
   return r;
 }
 
+decltype(recon::ReconstructHooks::before_inference) TuningHook(const ttt::TuneOptions& options,
+                                                               ttt::TuneResult* result) {
+  return [options, result](model::Dust3r& net, const std::vector<image::Image>& views) {
+    const c10::Device device = model::ModelDevice(net);
+    std::vector<at::Tensor> tensors;
+    for (const auto& v : views) tensors.push_back(v.tensor.to(device));
+    ttt::TuneResult r = RunTuning(net, tensors, options);
+    if (result) *result = std::move(r);
+  };
+}
+
 namespace {
 
 struct TuneArgs {

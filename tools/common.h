@@ -11,6 +11,7 @@
 
 #include "test3r/model/dust3r.h"
 #include "test3r/model/runtime.h"
+#include "test3r/recon/reconstruct.h"
 #include "test3r/ttt/tuner.h"
 
 namespace test3r::cli {
@@ -40,6 +41,11 @@ ttt::TuneOptions ResolveTuneFlags(const TuneFlags& flags);
 // Tunes with a progress bar and prints the per-epoch and before/after summary.
 ttt::TuneResult RunTuning(model::Dust3r& net, const std::vector<at::Tensor>& images,
                           const ttt::TuneOptions& o);
+
+// A before_inference hook of recon::ReconstructImages that runs RunTuning on the scene's images;
+// the tuning result goes to *result when given.
+decltype(recon::ReconstructHooks::before_inference) TuningHook(const ttt::TuneOptions& options,
+                                                               ttt::TuneResult* result = nullptr);
 
 // --load-prompts FILE: sets the model's prompts from a file written by tune / reconstruct.
 void LoadPromptsInto(model::Dust3r& net, const std::string& path);

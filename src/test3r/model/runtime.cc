@@ -47,4 +47,9 @@ void PlaceModel(Dust3r& model, const RuntimeOptions& o) {
   model->downstream_head2->to(torch::kFloat32);
 }
 
+c10::Device ModelDevice(Dust3r& model) {
+  for (const auto& p : model->parameters()) return p.device();
+  return c10::Device(c10::kCPU);
+}
+
 }  // namespace test3r::model

@@ -21,6 +21,9 @@ struct RuntimeOptions {
 // Validates the options (cuda only when this LibTorch build has it; fp16 refused on CPU, since
 // LibTorch 1.13 has no CPU half kernels) with a one-line Error naming the value.
 c10::Device ResolveDevice(const RuntimeOptions& options);
+
+// Where the model's weights are (CPU for a model without parameters).
+c10::Device ModelDevice(Dust3r& model);
 at::ScalarType ResolveDtype(const RuntimeOptions& options);
 void ApplyThreads(const RuntimeOptions& options);
 

@@ -6,6 +6,7 @@
 #include <map>
 #include <utility>
 
+#include "test3r/model/runtime.h"
 #include "test3r/util/error.h"
 
 namespace test3r::recon {
@@ -13,11 +14,6 @@ namespace test3r::recon {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-c10::Device ModelDevice(model::Dust3r& net) {
-  for (const auto& p : net->parameters()) return p.device();
-  return c10::Device(c10::kCPU);
-}
 
 void Sync(const c10::Device& device) {
   if (device.is_cuda()) torch::cuda::synchronize();
@@ -90,7 +86,7 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
   if (options.tune_malloc) align::TuneMallocForTensorLoops();
   torch::NoGradGuard no_grad;
-  const c10::Device device = ModelDevice(net);
+  const c10::Device device = model::ModelDevice(net);
   InferenceStats local;
   InferenceStats& st = stats ? *stats : local;
   const int n = static_cast<int>(images.size());
@@ -169,7 +165,7 @@ align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at:
   if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
   if (options.tune_malloc) align::TuneMallocForTensorLoops();
   torch::NoGradGuard no_grad;
-  const c10::Device device = ModelDevice(net);
+  const c10::Device device = model::ModelDevice(net);
   InferenceStats local;
   InferenceStats& st = stats ? *stats : local;
   const auto start = Clock::now();

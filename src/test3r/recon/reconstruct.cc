@@ -8,6 +8,7 @@
 
 #include "test3r/align/clean_pointcloud.h"
 #include "test3r/align/scene_graph.h"
+#include "test3r/model/runtime.h"
 #include "test3r/pose/pnp.h"
 #include "test3r/pose/reconstruct.h"
 #include "test3r/recon/sky.h"
@@ -77,7 +78,7 @@ align::Scene AlignPredictions(const align::PairPredictions& predictions,
 std::function<void(model::Dust3r&, const std::vector<image::Image>&)> TestTimeTrainingHook(
     const ttt::TuneOptions& options, ttt::TuneResult* result, const ttt::TuneProgress& progress) {
   return [options, result, progress](model::Dust3r& net, const std::vector<image::Image>& images) {
-    const auto device = net->parameters().front().device();
+    const auto device = model::ModelDevice(net);
     std::vector<at::Tensor> tensors;
     for (const auto& im : images) tensors.push_back(im.tensor.to(device));
     ttt::TuneResult r = ttt::Tune(net, tensors, options, progress);

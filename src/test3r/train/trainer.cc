@@ -13,6 +13,7 @@
 
 #include "test3r/align/global_aligner.h"
 #include "test3r/io/json.h"
+#include "test3r/model/runtime.h"
 #include "test3r/model/weights.h"
 #include "test3r/train/loss.h"
 #include "test3r/util/error.h"
@@ -114,7 +115,7 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
 
   torch::AutoGradMode grad_mode(true);  // also under a caller's NoGradGuard
   align::TuneMallocForTensorLoops();    // the same large blocks are reallocated every step
-  const torch::Device device = model->parameters().front().device();
+  const torch::Device device = model::ModelDevice(model);
   for (auto& p : model->parameters()) p.set_requires_grad(true);
   model->train();
   torch::optim::AdamW optimizer = MakeOptimizer(model, o);
