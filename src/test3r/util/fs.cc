@@ -56,6 +56,29 @@ void WriteFileAtomic(const std::string& path, const std::string& bytes) {
   });
 }
 
+void CheckOutputDirectory(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path p = fs::absolute(dir, ec);
+  if (ec || dir.empty()) Fail("cannot create output directory ", dir);
+  if (fs::exists(p, ec) && !fs::is_directory(p, ec)) Fail("cannot create output directory ", dir);
+  while (!fs::exists(p, ec) && p.has_parent_path() && p.parent_path() != p) p = p.parent_path();
+  if (!fs::is_directory(p, ec)) Fail("cannot create output directory ", dir);
+  if (::access(p.c_str(), W_OK | X_OK) != 0) Fail("output directory ", dir, " is not writable");
+}
+
+void CheckOutputFile(const std::string& path, const std::string& what) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path p = fs::absolute(path, ec);
+  if (ec || path.empty()) Fail(what, " ", path, ": not a file path");
+  if (fs::is_directory(p, ec)) Fail(what, " ", path, ": is a directory");
+  const fs::path dir = p.parent_path();
+  if (!fs::is_directory(dir, ec)) Fail(what, " ", path, ": no directory ", dir.string());
+  if (::access(dir.c_str(), W_OK | X_OK) != 0)
+    Fail(what, " ", path, ": directory ", dir.string(), " is not writable");
+}
+
 MappedFile::MappedFile(const std::string& path) : path_(path) {
   const int fd = ::open(path.c_str(), O_RDONLY);
   if (fd < 0) Fail("cannot open ", path, ": ", std::strerror(errno));

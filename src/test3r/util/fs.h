@@ -15,6 +15,14 @@ void WriteFileAtomic(const std::string& path, const std::string& bytes);
 void WriteFileAtomic(const std::string& path,
                      const std::function<void(const std::string& tmp_path)>& writer);
 
+// Checks, before any work is done and without creating anything, that `dir` can be created (or
+// exists) and files can be written in it: the nearest existing ancestor is a writable directory.
+// Error naming `dir` otherwise.
+void CheckOutputDirectory(const std::string& dir);
+// The same for an output file: its directory exists and is writable, and `path` is not a
+// directory. `what` names it in the error (e.g. a flag).
+void CheckOutputFile(const std::string& path, const std::string& what);
+
 // Read-only memory map of a file (the whole file); unmapped on destruction.
 class MappedFile {
  public:

@@ -1,0 +1,38 @@
+#include "test3r/util/memory.h"
+
+#include <sys/resource.h>
+
+#include <fstream>
+#include <mutex>
+#include <string>
+
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
+namespace test3r {
+
+void TuneMallocForTensorLoops() {
+#if defined(__GLIBC__)
+  static std::once_flag once;
+  std::call_once(once, [] {
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  });
+#endif
+}
+
+double PeakResidentMemoryMb() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+  }
+  rusage usage{};  // no /proc: the lifetime peak
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;
+}
+
+void ResetPeakResidentMemory() { std::ofstream("/proc/self/clear_refs") << "5"; }
+
+}  // namespace test3r
