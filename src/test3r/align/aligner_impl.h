@@ -70,8 +70,8 @@ struct GlobalAligner::Impl {
   void SetDepthmap(int i, const at::Tensor& depth);
   void SetFocal(int i, double focal);
 
-  // The camera seeing pts3d (the view's points in some frame), as upstream fast_pnp: options.pnp,
-  // else the stand-in registering own_pts (the view in its own camera frame) onto pts3d.
+  // The camera seeing pts3d (the view's points in some frame), as upstream fast_pnp, by
+  // options.pnp (an Error when unset); own_pts / own_conf: the view in its own camera frame.
   std::optional<PnpResult> SolvePnp(const at::Tensor& pts3d, const at::Tensor& mask,
                                     std::optional<double> focal, double cx, double cy,
                                     const at::Tensor& own_pts, const at::Tensor& own_conf) const;

@@ -26,24 +26,10 @@
 #include <string>
 #include <vector>
 
+#include "test3r/align/pair_predictions.h"
 #include "test3r/align/scene_graph.h"
 
 namespace test3r::align {
-
-// The network output for E ordered pairs (upstream's inference() dict, one entry per edge).
-struct PairPredictions {
-  std::vector<Edge> edges;          // (i, j)
-  std::vector<at::Tensor> pts3d_i;  // [H_i, W_i, 3]: view i in camera i's frame
-  std::vector<at::Tensor> conf_i;   // [H_i, W_i]
-  std::vector<at::Tensor> pts3d_j;  // [H_j, W_j, 3]: view j in camera i's frame
-  std::vector<at::Tensor> conf_j;   // [H_j, W_j]
-
-  // From batched tensors (all images of one size): edges [E, 2] (any dtype), pts [E, H, W, 3],
-  // conf [E, H, W].
-  static PairPredictions FromStacked(const at::Tensor& edges, const at::Tensor& pts3d_i,
-                                     const at::Tensor& conf_i, const at::Tensor& pts3d_j,
-                                     const at::Tensor& conf_j);
-};
 
 // A perspective-n-point problem (init_im_poses.fast_pnp): find the camera whose pixel (u, v) =
 // (col, row) sees pts3d[row, col], over the pixels where mask is true, with K = [[f, 0, cx], [0, f,
@@ -55,6 +41,9 @@ struct PnpProblem {
   double cx = 0, cy = 0;          // principal point
   int iterations = 10;            // RANSAC iterations (upstream niter_PnP)
   double reprojection_error = 5;  // RANSAC inlier threshold, pixels
+  // The view in its own camera frame [H, W, 3] and its confidence [H, W] (the best edge that
+  // predicts it; undefined when none does), for solvers that register rather than sample.
+  at::Tensor own_pts3d, own_conf;
 };
 struct PnpResult {
   double focal = 0;
@@ -63,6 +52,10 @@ struct PnpResult {
 // Returns nullopt when it fails. Upstream uses cv2.solvePnPRansac (SQPNP); test3r::pose provides
 // it (pose/pnp.h) since this library does not link OpenCV.
 using PnpSolver = std::function<std::optional<PnpResult>(const PnpProblem&)>;
+
+// A LibTorch stand-in for builds without OpenCV: registers the view's own camera-frame
+// prediction onto the points (weighted Umeyama, no RANSAC). Not upstream's behaviour.
+PnpSolver RegistrationPnpSolver();
 
 // Called after every optimisation step with the 0-based iteration and the loss it evaluated.
 using ProgressCallback = std::function<void(int iteration, double loss)>;
@@ -95,19 +88,13 @@ struct GlobalAlignOptions {
   at::Tensor known_poses;   // [n, 4, 4] cam-to-world
   at::Tensor known_focals;  // [n] pixels
   at::Tensor known_pp;      // [n, 2] pixels
-  // Poses the views the spanning tree leaves unposed (and every edge for init "known_poses").
-  // Unset: a LibTorch stand-in registers the view's own camera-frame prediction onto its world
-  // points (no RANSAC; not upstream's behaviour, so unset only where OpenCV is unavailable).
+  // Poses the views the spanning tree leaves unposed (and every edge for init "known_poses");
+  // an Error when needed and unset. recon::Reconstruct sets OpenCV's, as upstream.
   PnpSolver pnp;
   uint64_t seed = 0;  // random initial values (overwritten by any init but "none")
-  // Process-wide, once, on glibc: keep freed heap blocks (mmap threshold 32 MB, trim threshold
-  // 256 MB) instead of handing them back to the OS and page-faulting them in again on the next
-  // iteration; this makes the CPU loop about 3-4x faster. Off leaves malloc untouched.
+  // TuneMallocForTensorLoops (util/memory.h) before the loop; off leaves malloc untouched.
   bool tune_malloc = true;
 };
-
-// What tune_malloc does; may be called directly (idempotent, no-op outside glibc).
-void TuneMallocForTensorLoops();
 
 // The aligned scene, all on the device of the predictions.
 struct Scene {

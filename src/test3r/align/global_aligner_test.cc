@@ -1,6 +1,7 @@
 // Parity of the optimiser with upstream's PointCloudOptimizer on the ga_synthetic fixture. The
-// MST initialisation needs OpenCV's PnP for one view, so the full init parity lives in the pose
-// tests; here the optimiser starts from upstream's saved raw parameters.
+// MST initialisation needs OpenCV's PnP for one view, so the full init parity lives in the recon
+// tests (recon/alignment_test.cc, through Reconstruct); here the optimiser starts from upstream's
+// saved raw parameters.
 
 #include "test3r/align/global_aligner.h"
 
@@ -10,8 +11,8 @@
 #include <chrono>
 #include <cstdio>
 
+#include "test3r/align/alignment_testing.h"
 #include "test3r/align/geometry.h"
-#include "test3r/align/test_support.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
 #include "test3r/util/testing.h"
@@ -20,23 +21,6 @@ namespace test3r::align {
 namespace {
 
 using namespace test3r::align::testing;  // NOLINT
-
-class GaFixture : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    at::set_num_threads(1);
-    if (!test3r::testing::FixturesDir().empty())
-      file_ = new io::TensorFile(io::LoadSafetensors(GaFixturePath()));
-  }
-  static void TearDownTestSuite() {
-    delete file_;
-    file_ = nullptr;
-  }
-  void SetUp() override { TEST3R_REQUIRE_FIXTURES(); }
-  static const io::TensorFile& f() { return *file_; }
-  static io::TensorFile* file_;
-};
-io::TensorFile* GaFixture::file_ = nullptr;
 
 GlobalAlignOptions RunOptions(const std::string& schedule) {
   GlobalAlignOptions opt;
@@ -165,7 +149,9 @@ TEST_F(GaFixture, OptimisationFromSavedInitMatchesUpstream) {
 // poses the tree sets are upstream's; the one view the tree leaves unposed (0) goes through the
 // LibTorch stand-in instead of PnP, so it is only checked loosely here (exactly in the pose tests).
 TEST_F(GaFixture, SpanningTreeWithoutOpenCv) {
-  GlobalAligner ga(GaInputs(f()), RunOptions("cosine"));
+  GlobalAlignOptions opt = RunOptions("cosine");
+  opt.pnp = RegistrationPnpSolver();
+  GlobalAligner ga(GaInputs(f()), opt);
   const MstResult mst = ga.InitMst();
   const at::Tensor ref_edges = f().at("cosine.mst.edges").to(at::kLong);
   ASSERT_EQ(mst.edges.size(), 3u);

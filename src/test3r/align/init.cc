@@ -133,26 +133,36 @@ std::optional<PnpResult> GlobalAligner::Impl::SolvePnp(const at::Tensor& pts3d,
                                                        std::optional<double> focal, double cx,
                                                        double cy, const at::Tensor& own_pts,
                                                        const at::Tensor& own_conf) const {
+  if (!opt.pnp) {
+    Fail(
+        "global alignment: a view needs PnP but no solver is set (GlobalAlignOptions.pnp: "
+        "pose::OpenCvPnpSolver() as upstream, or align::RegistrationPnpSolver())");
+  }
   const at::Tensor m = mask.to(torch::kCPU, torch::kBool);
   if (m.sum().item<int64_t>() < 4) return std::nullopt;  // PnP needs at least 4 points
-  if (opt.pnp) {
-    PnpProblem problem;
-    problem.pts3d = pts3d.detach().to(torch::kCPU, torch::kFloat32).contiguous();
-    problem.mask = m.contiguous();
-    problem.focal = focal;
-    problem.cx = cx;
-    problem.cy = cy;
-    problem.iterations = opt.niter_pnp;
-    return opt.pnp(problem);
-  }
-  // Stand-in without OpenCV: the view's own camera-frame prediction registered onto the points.
-  if (!own_pts.defined()) return std::nullopt;
-  const at::Tensor w = own_conf * m.to(own_conf.device()).to(own_conf.scalar_type());
-  const Similarity sim = RigidPointsRegistration(own_pts, pts3d, w, true);
-  PnpResult res;
-  res.focal = focal.value_or(EstimateFocal(own_pts));
-  res.cam_to_world = sim.Matrix(/*with_scale=*/false);
-  return res;
+  PnpProblem problem;
+  problem.pts3d = pts3d.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+  problem.mask = m.contiguous();
+  problem.focal = focal;
+  problem.cx = cx;
+  problem.cy = cy;
+  problem.iterations = opt.niter_pnp;
+  problem.own_pts3d = own_pts;
+  problem.own_conf = own_conf;
+  return opt.pnp(problem);
+}
+
+PnpSolver RegistrationPnpSolver() {
+  return [](const PnpProblem& p) -> std::optional<PnpResult> {
+    if (!p.own_pts3d.defined()) return std::nullopt;
+    const at::Tensor w = p.own_conf * p.mask.to(p.own_conf.device()).to(p.own_conf.scalar_type());
+    const Similarity sim =
+        RigidPointsRegistration(p.own_pts3d, p.pts3d.to(p.own_pts3d.device()), w, true);
+    PnpResult res;
+    res.focal = p.focal.value_or(EstimateFocal(p.own_pts3d));
+    res.cam_to_world = sim.Matrix(/*with_scale=*/false);
+    return res;
+  };
 }
 
 // ---------------------------------------------------------------------------------------------

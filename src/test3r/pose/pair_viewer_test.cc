@@ -7,10 +7,9 @@
 #include <cmath>
 #include <cstdio>
 
+#include "test3r/align/alignment_testing.h"
 #include "test3r/align/geometry.h"
-#include "test3r/align/test_support.h"
 #include "test3r/io/safetensors.h"
-#include "test3r/pose/reconstruct.h"
 #include "test3r/util/error.h"
 #include "test3r/util/testing.h"
 
@@ -71,21 +70,6 @@ TEST(PairViewer, MatchesUpstream) {
   EXPECT_TRUE(std::isnan(scene.final_loss));
   ASSERT_EQ(scene.masks.size(), 2u);
   EXPECT_EQ(scene.pts3d[1].sizes(), (std::vector<int64_t>{48, 64, 3}));
-}
-
-TEST(PairViewer, ReconstructSceneUsesItForTwoImages) {
-  TEST3R_REQUIRE_FIXTURES();
-  at::set_num_threads(1);
-  const io::TensorFile f = io::LoadSafetensors(GaFixturePath());
-  const align::Scene scene = ReconstructScene(GaInputs(f, {0, 6}), align::GlobalAlignOptions());
-  EXPECT_TRUE(std::isnan(scene.final_loss));  // no optimisation
-  EXPECT_LT(MaxAbsDiff(scene.poses_c2w, f.at("pairviewer.im_poses")), 1e-4);
-  // Three images: the optimiser (few iterations here).
-  align::GlobalAlignOptions opt;
-  opt.niter = 5;
-  const align::Scene three = ReconstructScene(GaInputs(f, {0, 1, 2, 6, 7, 8}), opt);
-  EXPECT_EQ(three.loss_curve.size(), 5u);
-  EXPECT_EQ(three.poses_c2w.size(0), 3);
 }
 
 TEST(PairViewer, RejectsOtherGraphs) {

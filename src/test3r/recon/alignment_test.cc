@@ -1,51 +1,31 @@
-// The full global alignment (MST init with OpenCV's PnP + 300 Adam iterations) against upstream
-// on the ga_synthetic fixture, and against the synthetic ground truth.
+// The alignment stage of the pipeline against upstream on the ga_synthetic fixture: the MST init
+// with OpenCV's PnP, the full global alignment through Reconstruct (which picks the PnP solver and
+// the pair viewer), and against the synthetic ground truth.
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 
+#include "test3r/align/alignment_testing.h"
 #include "test3r/align/geometry.h"
 #include "test3r/align/global_aligner.h"
-#include "test3r/align/test_support.h"
-#include "test3r/io/safetensors.h"
 #include "test3r/pose/pnp.h"
-#include "test3r/util/testing.h"
+#include "test3r/recon/reconstruct.h"
 
-namespace test3r::pose {
+namespace test3r::recon {
 namespace {
 
 using namespace test3r::align;           // NOLINT
 using namespace test3r::align::testing;  // NOLINT
 
-class GaPipeline : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    at::set_num_threads(1);
-    if (!test3r::testing::FixturesDir().empty())
-      file_ = new io::TensorFile(io::LoadSafetensors(GaFixturePath()));
-  }
-  static void TearDownTestSuite() {
-    delete file_;
-    file_ = nullptr;
-  }
-  void SetUp() override { TEST3R_REQUIRE_FIXTURES(); }
-  static const io::TensorFile& f() { return *file_; }
-  static io::TensorFile* file_;
-};
-io::TensorFile* GaPipeline::file_ = nullptr;
-
-GlobalAlignOptions Options(const std::string& schedule) {
+TEST_F(GaFixture, MstInitWithOpenCvPnpMatchesUpstream) {
   GlobalAlignOptions opt;
-  opt.schedule = schedule;
-  opt.pnp = OpenCvPnpSolver();
-  return opt;
-}
-
-TEST_F(GaPipeline, MstInitMatchesUpstream) {
-  GlobalAligner ga(GaInputs(f()), Options("cosine"));
+  opt.schedule = "cosine";
+  opt.pnp = pose::OpenCvPnpSolver();
+  GlobalAligner ga(GaInputs(f()), opt);
   const MstResult mst = ga.InitMst();
   EXPECT_EQ(mst.posed_by_pnp, (std::vector<bool>{true, false, false, false}));
   const double mst_pose_err = MaxAbsDiff(mst.poses, f().at("cosine.mst.im_poses"));
@@ -68,12 +48,14 @@ TEST_F(GaPipeline, MstInitMatchesUpstream) {
   EXPECT_LE(pw_err, 1e-4);
 }
 
-TEST_F(GaPipeline, FullAlignmentMatchesUpstreamAndGroundTruth) {
+TEST_F(GaFixture, FullAlignmentMatchesUpstreamAndGroundTruth) {
   const at::Tensor gt = f().at("gt.poses");
   const double gt_extent = Extent(f().at("gt.pts3d_world"));
   for (const std::string run : {"cosine", "linear"}) {
     const auto start = std::chrono::steady_clock::now();
-    const Scene scene = GlobalAlign(GaInputs(f()), Options(run));
+    ReconstructOptions options;
+    options.align.schedule = run;
+    const Scene scene = Reconstruct(nullptr, {{}, {}, GaInputs(f())}, options).scene;
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double extent = Extent(f().at(run + ".final.pts3d"));
@@ -99,29 +81,19 @@ TEST_F(GaPipeline, FullAlignmentMatchesUpstreamAndGroundTruth) {
   }
 }
 
-TEST_F(GaPipeline, PnpRecoversAKnownCamera) {
-  // GT world points of view 1 seen by GT camera 1: PnP must return that camera.
-  const at::Tensor pts = f().at("gt.pts3d_world")[1];
-  align::PnpProblem problem;
-  problem.pts3d = pts;
-  problem.mask = torch::ones({pts.size(0), pts.size(1)}, torch::kBool);
-  problem.focal = 60.0;
-  problem.cx = 32;
-  problem.cy = 24;
-  const auto res = SolvePnpRansac(problem);
-  ASSERT_TRUE(res.has_value());
-  EXPECT_LT(MaxAbsDiff(res->cam_to_world, f().at("gt.poses")[1]), 1e-3);
-  // Unknown focal: upstream's 21 tentative focals; 60 lies between two of them.
-  problem.focal.reset();
-  const auto guess = SolvePnpRansac(problem);
-  ASSERT_TRUE(guess.has_value());
-  EXPECT_GT(guess->focal, 30);
-  EXPECT_LT(guess->focal, 192);
-  // Fewer than 4 points: no solution.
-  problem.mask = torch::zeros({pts.size(0), pts.size(1)}, torch::kBool);
-  problem.mask[0][0] = true;
-  EXPECT_FALSE(SolvePnpRansac(problem).has_value());
+TEST_F(GaFixture, PairViewerForTwoImagesOptimiserForMore) {
+  const ReconstructResult two = Reconstruct(nullptr, {{}, {}, GaInputs(f(), {0, 6})}, {});
+  EXPECT_TRUE(two.used_pair_viewer);
+  const Scene& scene = two.scene;
+  EXPECT_TRUE(std::isnan(scene.final_loss));  // no optimisation
+  EXPECT_LT(MaxAbsDiff(scene.poses_c2w, f().at("pairviewer.im_poses")), 1e-4);
+  // Three images: the optimiser (few iterations here).
+  ReconstructOptions opt;
+  opt.align.niter = 5;
+  const Scene three = Reconstruct(nullptr, {{}, {}, GaInputs(f(), {0, 1, 2, 6, 7, 8})}, opt).scene;
+  EXPECT_EQ(three.loss_curve.size(), 5u);
+  EXPECT_EQ(three.poses_c2w.size(0), 3);
 }
 
 }  // namespace
-}  // namespace test3r::pose
+}  // namespace test3r::recon

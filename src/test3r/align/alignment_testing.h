@@ -1,9 +1,10 @@
 #pragma once
 
-// Test-only helpers shared by the align and pose test binaries (header only; not used by the
-// libraries): loading the ga_synthetic fixture and comparing cameras.
+// Test-only helpers shared by the align, pose and recon test binaries (header only; not used by
+// the libraries): the ga_synthetic fixture and camera comparisons.
 
 #include <ATen/ATen.h>
+#include <gtest/gtest.h>
 
 #include <string>
 #include <utility>
@@ -36,6 +37,23 @@ inline PairPredictions GaInputs(const io::TensorFile& f, const std::vector<int>&
   }
   return out;
 }
+
+// The fixture file, loaded once per test suite; tests skip where the fixtures are absent.
+class GaFixture : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    at::set_num_threads(1);
+    if (!test3r::testing::FixturesDir().empty())
+      file_ = new io::TensorFile(io::LoadSafetensors(GaFixturePath()));
+  }
+  static void TearDownTestSuite() {
+    delete file_;
+    file_ = nullptr;
+  }
+  void SetUp() override { TEST3R_REQUIRE_FIXTURES(); }
+  static const io::TensorFile& f() { return *file_; }
+  static inline io::TensorFile* file_ = nullptr;
+};
 
 inline const char* const kRawNames[] = {"pw_poses",     "pw_adaptors", "im_poses",
                                         "im_depthmaps", "im_focals",   "im_pp"};
