@@ -49,6 +49,9 @@ cv::Mat ResizeLongEdge(const cv::Mat& rgb, int long_edge, const std::string& wha
   return ResizePil(rgb, width, height, filter);
 }
 
+// Upstream load_images' square-crop mode (model::InputSize::kSquareCropSize).
+constexpr int kSquareCropSize = 224;
+
 Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
                  const std::string& what) {
   if (size <= 0) Fail("cannot preprocess ", what, ": invalid size ", size, " (must be > 0)");
@@ -63,7 +66,7 @@ Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
   const int height1 = rgb.rows;
 
   cv::Mat resized;
-  if (size == 224) {
+  if (size == kSquareCropSize) {
     // The short side becomes 224: long side round(224 * max(W/H, H/W)).
     const double aspect =
         std::max(static_cast<double>(width1) / height1, static_cast<double>(height1) / width1);
@@ -78,7 +81,7 @@ Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
   const int cy = height / 2;
   double half_w;
   double half_h;
-  if (size == 224) {
+  if (size == kSquareCropSize) {
     half_w = half_h = std::min(cx, cy);
   } else {
     // Upstream computes these in Python floats: ((2 * cx) // p) * p / 2.
@@ -141,12 +144,12 @@ cv::Mat ReadRgb(const std::string& path) {
   return rgb;
 }
 
-Image PreprocessRgb(const cv::Mat& rgb8, int size, bool square_ok, int patch_size) {
-  return Preprocess(rgb8, size, square_ok, patch_size, "RGB image");
+Image PreprocessRgb(const cv::Mat& rgb8, const Resize& r) {
+  return Preprocess(rgb8, r.size, r.square_ok, r.patch_size, "RGB image");
 }
 
-Image LoadImage(const std::string& path, int size, bool square_ok, int patch_size) {
-  Image image = Preprocess(ReadRgb(path), size, square_ok, patch_size, "image " + path);
+Image LoadImage(const std::string& path, const Resize& r) {
+  Image image = Preprocess(ReadRgb(path), r.size, r.square_ok, r.patch_size, "image " + path);
   image.path = path;
   return image;
 }

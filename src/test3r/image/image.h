@@ -34,16 +34,24 @@ struct Image {
 // missing or cannot be decoded.
 cv::Mat ReadRgb(const std::string& path);
 
-// Resizes and centre-crops decoded RGB pixels (CV_8UC3) like upstream load_images:
-//   size == 224: the short side becomes 224, then a centre square crop (224 x 224);
-//   any other size (upstream uses 512): the long side becomes `size`, then a centre crop to
-//     multiples of patch_size; square images are cropped to 4:3 (H = 3W/4) unless square_ok.
-// Shrinking uses Lanczos, anything else bicubic, both bit-exact with Pillow (see ResizePil).
-// Error when size or patch_size is not positive, or when the crop would be empty.
-Image PreprocessRgb(const cv::Mat& rgb8, int size, bool square_ok = false, int patch_size = 16);
+// How views are resized and cropped for the network (model::ModelConfig::Input decides size and
+// patch_size for a model).
+struct Resize {
+  // 224: the short side becomes 224, then a centre square crop (224 x 224); any other size
+  // (upstream uses 512): the long side becomes `size`, then a centre crop to multiples of
+  // patch_size; square images are cropped to 4:3 (H = 3W/4) unless square_ok.
+  int size = 0;
+  int patch_size = 0;
+  bool square_ok = false;  // upstream load_images(square_ok)
+};
+
+// Resizes and centre-crops decoded RGB pixels (CV_8UC3) like upstream load_images. Shrinking uses
+// Lanczos, anything else bicubic, both bit-exact with Pillow (see ResizePil). Error when size or
+// patch_size is not positive, or when the crop would be empty.
+Image PreprocessRgb(const cv::Mat& rgb8, const Resize& resize);
 
 // ReadRgb + PreprocessRgb; errors name the file.
-Image LoadImage(const std::string& path, int size, bool square_ok = false, int patch_size = 16);
+Image LoadImage(const std::string& path, const Resize& resize);
 
 // The image files directly inside `dir` (extensions jpg, jpeg, png, bmp, tif, tiff, webp in any
 // case), as paths sorted by file name (byte order, like upstream's sorted(os.listdir)). Upstream

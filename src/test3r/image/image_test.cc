@@ -111,7 +111,7 @@ TEST(ImageParity, ResamplerOnUpstreamDecodedPixelsIsExact) {
     const cv::Mat rgb = ReadRgb(dir + "/" + c.key + "_decoded_rgb.png");
     for (int size : {512, 224}) {
       const std::string name = c.key + "_" + std::to_string(size);
-      const Parity p = CheckAgainstFixture(PreprocessRgb(rgb, size), fixture, name);
+      const Parity p = CheckAgainstFixture(PreprocessRgb(rgb, {size, 16}), fixture, name);
       std::printf(
           "[parity] %-20s decoded pixels: max|d| = %.6f ([-1,1] units), exact %.6f, "
           "within 2/255 %.6f\n",
@@ -138,7 +138,7 @@ TEST(ImageParity, FullPathFromFilesWithinTolerance) {
                 cv::norm(ours, pil, cv::NORM_INF));
     for (int size : {512, 224}) {
       const std::string name = c.key + "_" + std::to_string(size);
-      const Image image = LoadImage(path, size);
+      const Image image = LoadImage(path, {size, 16});
       EXPECT_EQ(image.path, path);
       const Parity p = CheckAgainstFixture(image, fixture, name);
       std::printf(
@@ -156,7 +156,7 @@ TEST(ImageParity, FullPathFromFilesWithinTolerance) {
 
 TEST(Preprocess, Size512Shapes) {
   // Portrait 1000x1334 -> 384x512 (as upstream's tower_portrait), landscape mirrored.
-  Image portrait = PreprocessRgb(RandomRgb(1000, 1334, 1), 512);
+  Image portrait = PreprocessRgb(RandomRgb(1000, 1334, 1), {512, 16});
   EXPECT_EQ(portrait.width, 384);
   EXPECT_EQ(portrait.height, 512);
   EXPECT_EQ(portrait.original_width, 1000);
@@ -172,23 +172,23 @@ TEST(Preprocess, Size512Shapes) {
   EXPECT_EQ(portrait.crop_y, 0);
 
   // Square images become 4:3 unless square_ok.
-  Image square = PreprocessRgb(RandomRgb(224, 224, 2), 512);
+  Image square = PreprocessRgb(RandomRgb(224, 224, 2), {512, 16});
   EXPECT_EQ(square.width, 512);
   EXPECT_EQ(square.height, 384);
   EXPECT_EQ(square.crop_y, 64);
-  Image square_ok = PreprocessRgb(RandomRgb(224, 224, 2), 512, /*square_ok=*/true);
+  Image square_ok = PreprocessRgb(RandomRgb(224, 224, 2), {512, 16, /*square_ok=*/true});
   EXPECT_EQ(square_ok.width, 512);
   EXPECT_EQ(square_ok.height, 512);
 
   // Centre crop to multiples of 16: 700x300 -> resized 512x219 -> cropped 512x208.
-  Image cropped = PreprocessRgb(RandomRgb(700, 300, 3), 512);
+  Image cropped = PreprocessRgb(RandomRgb(700, 300, 3), {512, 16});
   EXPECT_EQ(cropped.width, 512);
   EXPECT_EQ(cropped.height, 208);
   EXPECT_EQ(cropped.crop_y, 109 - 104);
 }
 
 TEST(Preprocess, Size224ShortSideAndSquareCrop) {
-  Image image = PreprocessRgb(RandomRgb(1334, 1000, 4), 224);
+  Image image = PreprocessRgb(RandomRgb(1334, 1000, 4), {224, 16});
   EXPECT_EQ(image.width, 224);
   EXPECT_EQ(image.height, 224);
   // Long side round(224 * 1.334) = 299: resized 299x224, crop x from 149 - 112 = 37.
@@ -200,22 +200,22 @@ TEST(Preprocess, Size224ShortSideAndSquareCrop) {
 
 TEST(Preprocess, SizesRoundHalfToEvenLikePython) {
   // 1021 * 512 / 1024 = 510.5 exactly: Python's round gives 510, not 511.
-  EXPECT_DOUBLE_EQ(PreprocessRgb(RandomRgb(1024, 1021, 5), 512).scale_y, 510.0 / 1021);
+  EXPECT_DOUBLE_EQ(PreprocessRgb(RandomRgb(1024, 1021, 5), {512, 16}).scale_y, 510.0 / 1021);
   // 5 * 512 / 1024 = 2.5 -> 2.
-  EXPECT_DOUBLE_EQ(PreprocessRgb(RandomRgb(1024, 5, 6), 512, false, 1).scale_y, 2.0 / 5);
+  EXPECT_DOUBLE_EQ(PreprocessRgb(RandomRgb(1024, 5, 6), {512, 1}).scale_y, 2.0 / 5);
 }
 
 TEST(Preprocess, UnchangedSizeIsACopy) {
   // Long side already 224 at size 224: Pillow's resize returns a copy, so do we.
   const cv::Mat rgb = RandomRgb(224, 224, 7);
-  const Image image = PreprocessRgb(rgb, 224);
+  const Image image = PreprocessRgb(rgb, {224, 16});
   const at::Tensor original = torch::from_blob(rgb.data, {224, 224, 3}, torch::kUInt8);
   EXPECT_TRUE(torch::equal(image.rgb, original));
 }
 
 TEST(Preprocess, NormalisationMatchesToTensorNormalize) {
   const cv::Mat rgb = RandomRgb(300, 200, 8);
-  const Image image = PreprocessRgb(rgb, 224);
+  const Image image = PreprocessRgb(rgb, {224, 16});
   const at::Tensor expected =
       ((image.rgb.permute({2, 0, 1}).to(torch::kFloat32) / 255 - 0.5) / 0.5).unsqueeze(0);
   EXPECT_TRUE(torch::equal(image.tensor, expected));
@@ -225,13 +225,22 @@ TEST(Preprocess, NormalisationMatchesToTensorNormalize) {
 
 TEST(Preprocess, RejectsBadArguments) {
   const cv::Mat rgb = RandomRgb(32, 32, 9);
-  EXPECT_NE(ErrorMessage([&] { PreprocessRgb(rgb, 0); }).find("invalid size 0"), std::string::npos);
-  EXPECT_NE(ErrorMessage([&] { PreprocessRgb(rgb, 512, false, -1); }).find("patch size -1"),
+  EXPECT_NE(ErrorMessage([&] {
+              PreprocessRgb(rgb, {0, 16});
+            }).find("invalid size 0"),
             std::string::npos);
-  EXPECT_NE(ErrorMessage([&] { PreprocessRgb(cv::Mat(), 512); }).find("CV_8UC3"),
+  EXPECT_NE(ErrorMessage([&] {
+              PreprocessRgb(rgb, {512, -1});
+            }).find("patch size -1"),
+            std::string::npos);
+  EXPECT_NE(ErrorMessage([&] {
+              PreprocessRgb(cv::Mat(), {512, 16});
+            }).find("CV_8UC3"),
             std::string::npos);
   // Too elongated: 4000x4 -> 512x1, the crop to multiples of 16 rows is empty.
-  EXPECT_NE(ErrorMessage([&] { PreprocessRgb(RandomRgb(4000, 4, 10), 512); }).find("empty"),
+  EXPECT_NE(ErrorMessage([&] {
+              PreprocessRgb(RandomRgb(4000, 4, 10), {512, 16});
+            }).find("empty"),
             std::string::npos);
 }
 
@@ -377,7 +386,7 @@ TEST(ReadRgb, AppliesExifOrientation) {
     const std::vector<cv::Vec3b> got = QuadrantColours(rgb);
     for (int q = 0; q < 4; ++q) ExpectColour(got[q], c.quadrants[q], path);
 
-    const Image image = LoadImage(path, 224);
+    const Image image = LoadImage(path, {224, 16});
     EXPECT_EQ(image.original_width, c.width) << path;
     EXPECT_EQ(image.original_height, c.height) << path;
   }
@@ -418,13 +427,13 @@ TEST(ReadRgb, AlphaIsDroppedNotComposited) {
 TEST(ReadRgb, ErrorsNameTheFile) {
   const std::string dir = testing::MakeTempDir("test3r_image_errors");
   const std::string missing = dir + "/missing_view.jpg";
-  std::string message = ErrorMessage([&] { LoadImage(missing, 512); });
+  std::string message = ErrorMessage([&] { LoadImage(missing, {512, 16}); });
   EXPECT_NE(message.find(missing), std::string::npos) << message;
   EXPECT_EQ(message.find('\n'), std::string::npos) << message;
 
   const std::string garbage = dir + "/garbage_view.jpg";
   WriteBytes(garbage, "this is not a JPEG file");
-  message = ErrorMessage([&] { LoadImage(garbage, 512); });
+  message = ErrorMessage([&] { LoadImage(garbage, {512, 16}); });
   EXPECT_NE(message.find(garbage), std::string::npos) << message;
   EXPECT_EQ(message.find('\n'), std::string::npos) << message;
 
@@ -433,7 +442,7 @@ TEST(ReadRgb, ErrorsNameTheFile) {
 
   const std::string tiny = dir + "/tiny.png";
   ASSERT_TRUE(cv::imwrite(tiny, RandomRgb(4000, 4, 14)));
-  message = ErrorMessage([&] { LoadImage(tiny, 512); });
+  message = ErrorMessage([&] { LoadImage(tiny, {512, 16}); });
   EXPECT_NE(message.find(tiny), std::string::npos) << message;
   fs::remove_all(dir);
 }

@@ -12,7 +12,6 @@
 #include <vector>
 
 #include "test3r/io/json.h"
-#include "test3r/io/python_literal.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
 #include "test3r/util/testing.h"
@@ -296,25 +295,10 @@ TEST(PthFixture, MatchesSafetensorsAndConfig) {
     EXPECT_TRUE(BitwiseEqual(ck.state_dict.at(target.get<std::string>()), st.at(alias))) << alias;
   }
 
-  // The model string: the official form, rewritten the way upstream's load_model() does.
+  // The model string in the official form (model/weights_test.cc checks its rewrite).
   EXPECT_EQ(ck.model_string.rfind("AsymmetricCroCo3DStereo(", 0), 0u) << ck.model_string;
   EXPECT_NE(ck.model_string.find("ManyAR_PatchEmbed"), std::string::npos);
   EXPECT_EQ(ck.model_string.find("landscape_only"), std::string::npos);
-  const nlohmann::json config = ModelConfigFromPthArgs(ck.model_string);
-  const nlohmann::json hf = ReadJsonFile(dir + "/config.json");
-  EXPECT_EQ(config["patch_embed_cls"], "PatchEmbedDust3R");
-  EXPECT_EQ(config["landscape_only"], false);
-  EXPECT_EQ(config.size(), 14u) << config.dump();
-  for (const auto& [key, value] : config.items()) {
-    ASSERT_TRUE(hf.contains(key)) << key;
-    EXPECT_EQ(value, hf[key]) << key << ": " << value.dump() << " vs " << hf[key].dump();
-  }
-  // config.json keys the string does not give are upstream defaults (the config reader's own).
-  std::set<std::string> missing;
-  for (const auto& [key, value] : hf.items()) {
-    if (!config.contains(key)) missing.insert(key);
-  }
-  EXPECT_EQ(missing, (std::set<std::string>{"dpt_head_dims", "freeze", "mlp_ratio", "patch_size"}));
 }
 
 }  // namespace

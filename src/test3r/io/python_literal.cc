@@ -46,16 +46,6 @@ void AppendUtf8(uint32_t cp, std::string* out) {
   }
 }
 
-std::string Printable(std::string_view s, size_t max_len = 60) {
-  std::string out;
-  for (size_t i = 0; i < s.size() && i < max_len; ++i) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    out.push_back(c >= 0x20 && c < 0x7f ? static_cast<char>(c) : '?');
-  }
-  if (s.size() > max_len) out += "...";
-  return out;
-}
-
 class LiteralParser {
  public:
   LiteralParser(std::string_view text, const char* what) : s_(text), what_(what) {}
@@ -400,14 +390,17 @@ class LiteralParser {
   size_t pos_ = 0;
 };
 
-std::string ReplaceAll(std::string s, const std::string& from, const std::string& to) {
-  for (size_t at = s.find(from); at != std::string::npos; at = s.find(from, at + to.size())) {
-    s.replace(at, from.size(), to);
-  }
-  return s;
-}
-
 }  // namespace
+
+std::string Printable(std::string_view s, size_t max_len) {
+  std::string out;
+  for (size_t i = 0; i < s.size() && i < max_len; ++i) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    out.push_back(c >= 0x20 && c < 0x7f ? static_cast<char>(c) : '?');
+  }
+  if (s.size() > max_len) out += "...";
+  return out;
+}
 
 nlohmann::json ParsePythonLiteral(const std::string& text) {
   return LiteralParser(text, "python literal").ParseWholeValue();
@@ -415,23 +408,6 @@ nlohmann::json ParsePythonLiteral(const std::string& text) {
 
 nlohmann::json ParseModelString(const std::string& model_string, std::string* class_name) {
   return LiteralParser(model_string, "model string").ParseCall(class_name);
-}
-
-nlohmann::json ModelConfigFromPthArgs(const std::string& model_string) {
-  if (model_string.empty()) Fail("model string: empty (the checkpoint has no args.model)");
-  // Upstream load_model(): args.model.replace("ManyAR_PatchEmbed", "PatchEmbedDust3R"), then
-  // landscape_only=False appended when absent or replaced for landscape_only=True.
-  const std::string rewritten = ReplaceAll(model_string, "ManyAR_PatchEmbed", "PatchEmbedDust3R");
-  std::string class_name;
-  nlohmann::json config = ParseModelString(rewritten, &class_name);
-  const size_t dot = class_name.rfind('.');
-  const std::string base = dot == std::string::npos ? class_name : class_name.substr(dot + 1);
-  if (base != "AsymmetricCroCo3DStereo" && base != "AsymmetricMASt3R") {
-    Fail("model string: unsupported model class '", Printable(class_name),
-         "' (AsymmetricCroCo3DStereo or AsymmetricMASt3R)");
-  }
-  config["landscape_only"] = false;
-  return config;
 }
 
 }  // namespace test3r::io

@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 
 namespace test3r::io {
 
@@ -21,11 +22,7 @@ nlohmann::json ParsePythonLiteral(const std::string& text);
 // names kept whole) goes to *class_name when given.
 nlohmann::json ParseModelString(const std::string& model_string, std::string* class_name = nullptr);
 
-// What upstream dust3r's load_model() builds for inference from a checkpoint's args.model: the
-// string with "ManyAR_PatchEmbed" replaced by "PatchEmbedDust3R" and landscape_only forced to
-// False, parsed into the keys of the Hugging Face config.json (output_mode, head_type, depth_mode,
-// conf_mode, enc_embed_dim, ...; keys absent from the string stay absent, so that the config reader
-// applies upstream's defaults). Accepts AsymmetricCroCo3DStereo and AsymmetricMASt3R.
-nlohmann::json ModelConfigFromPthArgs(const std::string& model_string);
+// `s` for an error message: bytes outside printable ASCII shown as '?', cut after max_len.
+std::string Printable(std::string_view s, size_t max_len = 60);
 
 }  // namespace test3r::io

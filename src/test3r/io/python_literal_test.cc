@@ -162,10 +162,6 @@ TEST(ModelString, Mast3r) {
   EXPECT_EQ(j["desc_conf_mode"], json({"exp", 0, kInf}));
   EXPECT_EQ(j["img_size"], json({512, 512}));
   EXPECT_EQ(j.size(), 17u);
-
-  const json c = ModelConfigFromPthArgs(kMast3r);
-  EXPECT_EQ(c["landscape_only"], false);
-  EXPECT_EQ(c["patch_embed_cls"], "PatchEmbedDust3R");
 }
 
 TEST(ModelString, Forms) {
@@ -183,26 +179,6 @@ TEST(ModelString, Forms) {
   ExpectModelError("(a=1)", "expected a class name");
   ExpectModelError("Net", "expected '('");
   ExpectModelError("", "expected a class name");
-}
-
-TEST(ModelString, UpstreamLoadModelRewrite) {
-  const json c = ModelConfigFromPthArgs(kDust3rLarge);
-  EXPECT_EQ(c["patch_embed_cls"], "PatchEmbedDust3R");
-  EXPECT_EQ(c["landscape_only"], false);
-  EXPECT_EQ(c["enc_embed_dim"], 1024);
-  EXPECT_EQ(c["depth_mode"], json({"exp", -kInf, kInf}));
-  EXPECT_EQ(c.size(), 14u);  // the 13 keywords + landscape_only
-  EXPECT_EQ(ModelConfigFromPthArgs("AsymmetricCroCo3DStereo(landscape_only=True)"),
-            json({{"landscape_only", false}}));
-  EXPECT_EQ(ModelConfigFromPthArgs("AsymmetricCroCo3DStereo(landscape_only=False)"),
-            json({{"landscape_only", false}}));
-  EXPECT_THROW(ModelConfigFromPthArgs(""), Error);
-  try {
-    ModelConfigFromPthArgs("CroCoNet(enc_depth=2)");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("unsupported model class 'CroCoNet'"), std::string::npos);
-  }
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "test3r/io/python_literal.h"
 #include "test3r/util/error.h"
 
 namespace test3r::model {
@@ -44,6 +45,18 @@ void ModelConfig::SetDefaultDptHooks() {
   const int l2 = dec_depth;
   dpt.hooks = {0, l2 * 2 / 4, l2 * 3 / 4, l2};
   dpt.dim_tokens = {enc_embed_dim, dec_embed_dim, dec_embed_dim, dec_embed_dim};
+}
+
+InputSize ModelConfig::Input(int requested) const {
+  const int size = requested == 0 ? std::max(img_size[0], img_size[1]) : requested;
+  const int min_size = InputSize::kMinPatches * patch_size;
+  if (size != InputSize::kSquareCropSize &&
+      (size % patch_size != 0 || size < min_size || size > InputSize::kMaxSize)) {
+    FailOption("size", size, "expected ", InputSize::kSquareCropSize,
+               " (square crop) or a long side that is a multiple of the model's patch size ",
+               patch_size, " from ", min_size, " to ", InputSize::kMaxSize);
+  }
+  return InputSize{size, patch_size};
 }
 
 ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& source) {
@@ -172,6 +185,30 @@ std::string ModelConfig::Summary() const {
   }
   s << ", patch " << patch_size << ", " << pos_embed << ", output " << output_mode;
   return s.str();
+}
+
+namespace {
+std::string ReplaceAll(std::string s, const std::string& from, const std::string& to) {
+  for (size_t at = s.find(from); at != std::string::npos; at = s.find(from, at + to.size())) {
+    s.replace(at, from.size(), to);
+  }
+  return s;
+}
+}  // namespace
+
+nlohmann::json ModelConfigFromPthArgs(const std::string& model_string) {
+  if (model_string.empty()) Fail("model string: empty (the checkpoint has no args.model)");
+  const std::string rewritten = ReplaceAll(model_string, "ManyAR_PatchEmbed", "PatchEmbedDust3R");
+  std::string class_name;
+  nlohmann::json config = io::ParseModelString(rewritten, &class_name);
+  const size_t dot = class_name.rfind('.');
+  const std::string base = dot == std::string::npos ? class_name : class_name.substr(dot + 1);
+  if (base != "AsymmetricCroCo3DStereo" && base != "AsymmetricMASt3R") {
+    Fail("model string: unsupported model class '", io::Printable(class_name),
+         "' (AsymmetricCroCo3DStereo or AsymmetricMASt3R)");
+  }
+  config["landscape_only"] = false;
+  return config;
 }
 
 }  // namespace test3r::model

@@ -31,6 +31,22 @@ struct DptDims {
   std::array<int, 4> dim_tokens{1024, 768, 768, 768};
 };
 
+// The network input: how images are resized and cropped for a model (upstream load_images).
+struct InputSize {
+  // 224: the short side becomes 224, then a centre square crop (upstream's 224 mode); any other
+  // value: the long side, then a centre crop to multiples of patch_size (upstream's 512 mode).
+  int size = 0;
+  int patch_size = 0;
+  bool square_crop() const { return size == kSquareCropSize; }
+  // The network height of a 4:3 landscape photo (its width is `size`; 224: square).
+  int LandscapeHeight() const {
+    return square_crop() ? size : size * 3 / 4 / patch_size * patch_size;
+  }
+  static constexpr int kSquareCropSize = 224;
+  static constexpr int kMaxSize = 2048;
+  static constexpr int kMinPatches = 4;
+};
+
 struct ModelConfig {
   // Defaults are upstream's (AsymmetricCroCo3DStereo + CroCoNet constructor defaults).
   std::string output_mode = "pts3d";  // "pts3d" or MASt3R's "pts3d+desc<D>"
@@ -66,6 +82,10 @@ struct ModelConfig {
   bool is_dpt() const { return head_type == "dpt" || head_type == "catmlp+dpt"; }
   // Sets hooks and dim_tokens the way upstream's create_dpt_head derives them.
   void SetDefaultDptHooks();
+  // The input this model takes for a requested size: 0 = its own (the long side of img_size);
+  // 224 = the square-crop mode; any other value = the long side, a multiple of patch_size from
+  // kMinPatches patches to kMaxSize pixels. OptionError on "size" otherwise.
+  InputSize Input(int requested = 0) const;
 
   // Reads the keys of a config.json (unknown keys are ignored, missing keys keep upstream
   // defaults). `source` names the file in one-line errors. Throws for unsupported architectures.
@@ -73,5 +93,12 @@ struct ModelConfig {
   nlohmann::json ToJson() const;
   std::string Summary() const;
 };
+
+// What upstream dust3r's load_model() builds for inference from an official checkpoint's
+// args.model: the string with "ManyAR_PatchEmbed" replaced by "PatchEmbedDust3R" and
+// landscape_only forced to False, parsed into the keys of the Hugging Face config.json
+// (output_mode, head_type, depth_mode, ...; keys absent from the string stay absent, so that
+// FromJson applies upstream's defaults). Accepts AsymmetricCroCo3DStereo and AsymmetricMASt3R.
+nlohmann::json ModelConfigFromPthArgs(const std::string& model_string);
 
 }  // namespace test3r::model

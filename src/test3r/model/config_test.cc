@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "test3r/util/error.h"
 
 namespace test3r::model {
@@ -56,6 +58,66 @@ TEST(ModelConfig, JsonRoundTrip) {
   ModelConfig d = ModelConfig::FromJson(c.ToJson(), "d");
   EXPECT_EQ(d.enc_depth, 5);
   EXPECT_FALSE(d.has_conf());
+}
+
+TEST(ModelConfig, InputSizeFollowsTheModel) {
+  ModelConfig small = ModelConfig::FromJson(
+      {{"pos_embed", "RoPE100"}, {"img_size", {96, 128}}, {"patch_size", 8}}, "c");
+  EXPECT_EQ(small.Input().size, 128);  // the long side of img_size
+  EXPECT_EQ(small.Input().patch_size, 8);
+  EXPECT_FALSE(small.Input().square_crop());
+  EXPECT_EQ(small.Input(224).size, 224);
+  EXPECT_TRUE(small.Input(224).square_crop());
+  EXPECT_EQ(small.Input(40).size, 40);  // any multiple of the patch from 4 patches
+  EXPECT_EQ(small.Input(2048).size, 2048);
+  for (int bad : {28, 36, 2056, -16}) {
+    try {
+      small.Input(bad);
+      ADD_FAILURE() << bad;
+    } catch (const OptionError& e) {
+      EXPECT_EQ(e.option(), "size");
+      EXPECT_NE(std::string(e.what()).find("size " + std::to_string(bad) + ": "), std::string::npos)
+          << e.what();
+      EXPECT_NE(e.Message("--size").find("--size " + std::to_string(bad)), std::string::npos);
+    }
+  }
+  ModelConfig square = ModelConfig::FromJson({{"pos_embed", "RoPE100"}, {"img_size", 224}}, "c");
+  EXPECT_TRUE(square.Input().square_crop());
+  ModelConfig large = ModelConfig::FromJson({{"pos_embed", "RoPE100"}, {"img_size", 512}}, "c");
+  EXPECT_EQ(large.Input().size, 512);
+  EXPECT_EQ(large.Input().patch_size, 16);
+}
+
+const char* kDust3rLarge =
+    "AsymmetricCroCo3DStereo(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', "
+    "img_size=(512, 512), head_type='dpt', output_mode='pts3d', depth_mode=('exp', -inf, inf), "
+    "conf_mode=('exp', 1, inf), enc_embed_dim=1024, enc_depth=24, enc_num_heads=16, "
+    "dec_embed_dim=768, dec_depth=12, dec_num_heads=12)";
+
+TEST(PthModelString, UpstreamLoadModelRewrite) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const nlohmann::json c = ModelConfigFromPthArgs(kDust3rLarge);
+  EXPECT_EQ(c["patch_embed_cls"], "PatchEmbedDust3R");
+  EXPECT_EQ(c["landscape_only"], false);
+  EXPECT_EQ(c["enc_embed_dim"], 1024);
+  EXPECT_EQ(c["depth_mode"], nlohmann::json({"exp", -kInf, kInf}));
+  EXPECT_EQ(c.size(), 14u);  // the 13 keywords + landscape_only
+  EXPECT_EQ(ModelConfigFromPthArgs("AsymmetricCroCo3DStereo(landscape_only=True)"),
+            nlohmann::json({{"landscape_only", false}}));
+  EXPECT_EQ(ModelConfigFromPthArgs("AsymmetricCroCo3DStereo(landscape_only=False)"),
+            nlohmann::json({{"landscape_only", false}}));
+  const nlohmann::json mast3r = ModelConfigFromPthArgs(
+      "AsymmetricMASt3R(patch_embed_cls='ManyAR_PatchEmbed', landscape_only=True, "
+      "head_type='catmlp+dpt', output_mode='pts3d+desc24')");
+  EXPECT_EQ(mast3r["landscape_only"], false);
+  EXPECT_EQ(mast3r["patch_embed_cls"], "PatchEmbedDust3R");
+  EXPECT_THROW(ModelConfigFromPthArgs(""), Error);
+  try {
+    ModelConfigFromPthArgs("CroCoNet(enc_depth=2)");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("unsupported model class 'CroCoNet'"), std::string::npos);
+  }
 }
 
 }  // namespace

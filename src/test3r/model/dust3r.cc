@@ -134,14 +134,32 @@ HeadOutput Dust3rImpl::head(int which, const LayerTokens& tokens, int64_t H, int
   return out;
 }
 
+Encoded Encoded::Slice(int64_t begin, int64_t end) const {
+  return {tokens.slice(0, begin, end), positions.slice(0, begin, end), height, width, {}};
+}
+
+Encoded Encoded::Cat(const std::vector<Encoded>& parts) {
+  if (parts.empty()) Fail("Encoded::Cat: no parts");
+  if (parts.size() == 1) return parts[0];
+  std::vector<at::Tensor> tokens, positions;
+  for (const Encoded& e : parts) {
+    if (e.height != parts[0].height || e.width != parts[0].width) {
+      Fail("Encoded::Cat: token grids ", parts[0].height, "x", parts[0].width, " and ", e.height,
+           "x", e.width, " differ");
+    }
+    tokens.push_back(e.tokens);
+    positions.push_back(e.positions);
+  }
+  return {torch::cat(tokens), torch::cat(positions), parts[0].height, parts[0].width, {}};
+}
+
 PairOutput Dust3rImpl::forward(const at::Tensor& img1, const at::Tensor& img2) {
   Encoded e1, e2;
   if (img1.sizes() == img2.sizes()) {
     Encoded both = encode(torch::cat({img1, img2}, 0));
     const int64_t B = img1.size(0);
-    e1 = Encoded{
-        both.tokens.slice(0, 0, B), both.positions.slice(0, 0, B), both.height, both.width, {}};
-    e2 = Encoded{both.tokens.slice(0, B), both.positions.slice(0, B), both.height, both.width, {}};
+    e1 = both.Slice(0, B);
+    e2 = both.Slice(B, 2 * B);
   } else {
     e1 = encode(img1);
     e2 = encode(img2);

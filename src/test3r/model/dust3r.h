@@ -27,6 +27,12 @@ struct Encoded {
   at::Tensor positions;  // [B, N, 2] (y, x) token grid positions, int64
   int64_t height = 0, width = 0;
   at::Tensor patch_embed;  // [B, N, enc_dim] (kept only when asked, for parity tests)
+
+  // Views begin..end of the batch (views of the same storage; patch_embed is not kept).
+  Encoded Slice(int64_t begin, int64_t end) const;
+  // Encodings of one token grid concatenated along the batch, in order (a single part is
+  // returned as it is).
+  static Encoded Cat(const std::vector<Encoded>& parts);
 };
 
 struct Decoded {

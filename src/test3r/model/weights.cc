@@ -133,7 +133,7 @@ Checkpoint ReadCheckpoint(const std::string& path) {
       Fail(path, ": checkpoint has no args.model string to read the architecture from");
     ck.weights_path = path;
     ck.config_path = path;
-    ck.config = ModelConfig::FromJson(io::ModelConfigFromPthArgs(pth.model_string), path);
+    ck.config = ModelConfig::FromJson(ModelConfigFromPthArgs(pth.model_string), path);
     ck.tensors = std::move(pth.state_dict);
     ck.dtype = DTypeSummary(ck.tensors);
     InferDimsFromTensors(&ck.config, ck.tensors, path);

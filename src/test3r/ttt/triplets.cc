@@ -9,7 +9,7 @@ namespace test3r::ttt {
 
 std::vector<Triplet> MakeTriplets(int n, const TripletOptions& o) {
   if (n < 1) Fail("test-time training needs at least one image, got ", n);
-  if (o.max_triplets < 1) Fail("--max-triplets ", o.max_triplets, " must be >= 1");
+  if (o.max_triplets < 1) FailOption("ttt.max_triplets", o.max_triplets, "must be >= 1");
   std::vector<Triplet> all;
   for (int r = 0; r < n; ++r) {
     for (int a = 0; a < n; ++a) {

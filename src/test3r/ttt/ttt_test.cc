@@ -203,7 +203,7 @@ TEST(TestTimeTraining, LowersTheConsistencyLossOnTheSampleScenes) {
     std::vector<std::string> paths = image::ListImages(testing::SharedDir() + "/samples/" + scene);
     if (paths.size() > 3) paths.resize(3);
     std::vector<at::Tensor> images;
-    for (const auto& p : paths) images.push_back(image::LoadImage(p, 224).tensor);
+    for (const auto& p : paths) images.push_back(image::LoadImage(p, {224, 16}).tensor);
     TuneOptions o;
     o.prompt_length = 8;
     o.lr = 1e-3;
@@ -217,6 +217,11 @@ TEST(TestTimeTraining, LowersTheConsistencyLossOnTheSampleScenes) {
   }
 }
 
+#else
+TEST(TestTimeTraining, LowersTheConsistencyLossOnTheSampleScenes) {
+  GTEST_SKIP() << "built without the image module (TEST3R_CORE_ONLY): the sample photos cannot "
+                  "be decoded";
+}
 #endif  // TEST3R_HAVE_IMAGE_IO
 
 }  // namespace

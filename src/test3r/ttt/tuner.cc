@@ -17,31 +17,15 @@ void FreezeWeights(model::Dust3r& model) {
   for (auto& p : model->parameters(true)) p.set_requires_grad(false);
 }
 
-namespace {
-
-model::Encoded Slice(const model::Encoded& e, int64_t begin, int64_t end) {
-  return {e.tokens.slice(0, begin, end), e.positions.slice(0, begin, end), e.height, e.width, {}};
-}
-
-model::Encoded Cat(const model::Encoded& a, const model::Encoded& b) {
-  return {torch::cat({a.tokens, b.tokens}),
-          torch::cat({a.positions, b.positions}),
-          a.height,
-          a.width,
-          {}};
-}
-
-}  // namespace
-
 at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Tensor& src1,
                        const at::Tensor& src2) {
   const bool same_size = ref.sizes() == src1.sizes() && ref.sizes() == src2.sizes();
   model::Encoded e_ref, e_src1, e_src2;
   if (same_size) {  // one encoder batch of three: ref is encoded once
     model::Encoded all = model->encode(torch::cat({ref, src1, src2}));
-    e_ref = Slice(all, 0, 1);
-    e_src1 = Slice(all, 1, 2);
-    e_src2 = Slice(all, 2, 3);
+    e_ref = all.Slice(0, 1);
+    e_src1 = all.Slice(1, 2);
+    e_src2 = all.Slice(2, 3);
   } else {
     e_ref = model->encode(ref);
     e_src1 = model->encode(src1);
@@ -50,7 +34,8 @@ at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Te
   const int64_t H = e_ref.height, W = e_ref.width;
   at::Tensor x1, x2;
   if (e_src1.height == e_src2.height && e_src1.width == e_src2.width) {  // both pairs in one batch
-    model::Decoded d = model->decode(Cat(e_ref, e_ref), Cat(e_src1, e_src2));
+    model::Decoded d =
+        model->decode(model::Encoded::Cat({e_ref, e_ref}), model::Encoded::Cat({e_src1, e_src2}));
     at::Tensor pts = model->head(1, d.view1, H, W).pts3d;
     x1 = pts[0];
     x2 = pts[1];
@@ -73,9 +58,9 @@ double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& imag
 
 TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, const TuneOptions& o,
                 const TuneProgress& progress) {
-  if (o.epochs < 1) Fail("--epochs ", o.epochs, " must be >= 1");
-  if (o.accum < 1) Fail("--accum ", o.accum, " must be >= 1");
-  if (!(o.lr > 0)) Fail("--lr ", o.lr, " must be > 0");
+  if (o.epochs < 1) FailOption("ttt.epochs", o.epochs, "must be >= 1");
+  if (o.accum < 1) FailOption("ttt.accum", o.accum, "must be >= 1");
+  if (!(o.lr > 0)) FailOption("ttt.lr", o.lr, "must be > 0");
   FreezeWeights(model);
   model->eval();
   const auto& c = model->config();
