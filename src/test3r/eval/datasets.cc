@@ -12,6 +12,7 @@
 
 #include "test3r/image/resample.h"
 #include "test3r/io/pickle.h"
+#include "test3r/model/config.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 
@@ -100,11 +101,11 @@ void Crop(int l, int t, int w, int h, cv::Mat* rgb, cv::Mat* depth, Intrinsics* 
 // One view of a 3D-reconstruction dataset: decode, match the colour to the depth size (cv2.resize
 // as upstream), crop-resize, preprocess for the network.
 void AddReconView(const std::string& colour, cv::Mat depth, Intrinsics k, const Pose& pose,
-                  int size, EvalScene* scene) {
+                  const DatasetOptions& options, EvalScene* scene) {
   cv::Mat rgb = image::ReadRgb(colour);
   if (rgb.size() != depth.size()) cv::resize(rgb, rgb, depth.size());
-  CropResizeView(size, &rgb, &depth, &k);
-  image::Image im = image::PreprocessRgb(rgb, size);
+  CropResizeView(options.size, options.patch_size, &rgb, &depth, &k);
+  image::Image im = image::PreprocessRgb(rgb, {options.size, options.patch_size});
   if (im.width != rgb.cols || im.height != rgb.rows) {
     Fail(colour, ": the network input (", im.width, "x", im.height,
          ") would not match the evaluation crop (", rgb.cols, "x", rgb.rows, ")");
@@ -186,7 +187,7 @@ class SevenScenes : public Dataset {
       }
       const Pose pose = ToPose(ReadNumbers(stem + ".pose.txt", 16));
       AddReconView(stem + ".color.png", ReadDepthPng(stem + ".depth.proj.png", 65535), k, pose,
-                   options().size, &s);
+                   options(), &s);
     }
     return s;
   }
@@ -231,7 +232,7 @@ class Nrgbd : public Dataset {
       const std::string i = std::to_string(f);
       AddReconView((dir / "images" / ("img" + i + ".png")).string(),
                    ReadDepthPng((dir / "depth" / ("depth" + i + ".png")).string(), -1),
-                   MakeK(554.2562584220408, 320, 240), pose, options().size, &s);
+                   MakeK(554.2562584220408, 320, 240), pose, options(), &s);
     }
     return s;
   }
@@ -355,7 +356,7 @@ class Rmvd : public Dataset {
     std::sort(views.begin() + 1, views.end());
     for (int v : views) {
       const std::string path = (base / sample.images[v]).string();
-      s.images.push_back(image::LoadImage(path, options().size));
+      s.images.push_back(image::LoadImage(path, {options().size, options().patch_size}));
       s.sources.push_back(path);
     }
     s.key_view = 0;
@@ -419,11 +420,7 @@ bool IsDepthBenchmark(DatasetKind kind) {
 }
 
 Dataset::Dataset(DatasetKind kind, DatasetOptions options)
-    : kind_(kind), options_(std::move(options)) {
-  if (options_.size != 224 && (options_.size < 64 || options_.size % 16 != 0)) {
-    Fail("--size ", options_.size, ": expected 512, 224 or another multiple of 16 >= 64");
-  }
-}
+    : kind_(kind), options_(std::move(options)) {}
 
 void Dataset::SetScenes(std::vector<std::string> all) {
   if (options_.scenes.empty()) {
@@ -457,10 +454,15 @@ std::unique_ptr<Dataset> Dataset::Open(DatasetKind kind, const DatasetOptions& o
   Fail("unknown dataset kind");
 }
 
-void CropResizeView(int size, cv::Mat* rgb, cv::Mat* depth, Intrinsics* k) {
+void CropResizeView(int size, int patch_size, cv::Mat* rgb, cv::Mat* depth, Intrinsics* k) {
   if (rgb->size() != depth->size()) Fail("colour and depth sizes differ");
-  const int target_w = size == 224 ? 512 : size;
-  const int target_h = size == 224 ? 384 : (size * 3 / 4) / 16 * 16;
+  if (size <= 0 || patch_size <= 0)
+    Fail("network input size ", size, " / patch ", patch_size, ": not set (ModelConfig::Input)");
+  // Test3R's 224 evaluation crops 224x224 out of its 512x384 views.
+  const model::InputSize input{size, patch_size};
+  const bool square = input.square_crop();
+  const int target_w = square ? 512 : size;
+  const int target_h = square ? 384 : input.LandscapeHeight();
   // Crop centred on the (rounded, half to even like numpy) principal point.
   const int cx = static_cast<int>(std::nearbyint((*k)[2]));
   const int cy = static_cast<int>(std::nearbyint((*k)[5]));
@@ -495,9 +497,7 @@ void CropResizeView(int size, cv::Mat* rgb, cv::Mat* depth, Intrinsics* k) {
   const int l = static_cast<int>(std::nearbyint(0.5 * (out_w - res_w)));
   const int t = static_cast<int>(std::nearbyint(0.5 * (out_h - res_h)));
   Crop(l, t, res_w, res_h, rgb, depth, k);
-  if (size == 224) {
-    Crop(rgb->cols / 2 - 112, rgb->rows / 2 - 112, 224, 224, rgb, depth, k);
-  }
+  if (square) Crop(rgb->cols / 2 - size / 2, rgb->rows / 2 - size / 2, size, size, rgb, depth, k);
 }
 
 cv::Mat ReadPfm(const std::string& path) {

@@ -46,10 +46,11 @@ bool IsDepthBenchmark(DatasetKind kind);
 
 struct DatasetOptions {
   std::string root;
-  // Network input: 512 -> 512x384 (384x512 for portrait views), 224 -> 224x224; any other
-  // multiple of 16 (>= 64) S -> S x (3S/4 rounded down to 16). Depth benchmarks pass it to
-  // upstream's load_images (long side S).
-  int size = 512;
+  // Network input, from the model (model::ModelConfig::Input): 224 -> 224x224; any other size S
+  // -> S x (3S/4 rounded down to a multiple of patch_size), the transpose for portrait views.
+  // Depth benchmarks pass it to upstream's load_images (long side S).
+  int size = 0;
+  int patch_size = 0;
   int keyframe_every = 0;           // 0: the dataset's stride (200, 500, 1)
   int max_views = 0;                // 0: all; else the first N keyframes / key + N-1 sources
   std::vector<std::string> scenes;  // empty: all; else full names or their first component
@@ -101,10 +102,10 @@ class Dataset {
 // The pieces of the loaders, for tests and for other tools.
 
 // Test3R's crop-resize of an RGB (CV_8UC3) + depth (CV_32FC1, same size) + K view to the network
-// resolution of `size` (see DatasetOptions::size); all three are updated. Square views are made
-// landscape (upstream picks at random). Error when the principal point is within a fifth of the
-// image of its border (upstream's assertion).
-void CropResizeView(int size, cv::Mat* rgb, cv::Mat* depth, Intrinsics* k);
+// resolution of `size` and `patch_size` (see DatasetOptions::size); all three are updated. Square
+// views are made landscape (upstream picks at random). Error when the principal point is within a
+// fifth of the image of its border (upstream's assertion).
+void CropResizeView(int size, int patch_size, cv::Mat* rgb, cv::Mat* depth, Intrinsics* k);
 
 // A grey ("Pf") PFM image as CV_32FC1, rows top to bottom (the file stores them bottom-up).
 cv::Mat ReadPfm(const std::string& path);

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <filesystem>
 
-#include "test3r/eval/test_datasets.h"
+#include "test3r/eval/datasets_testing.h"
 #include "test3r/synth/synth.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
@@ -27,6 +27,7 @@ DatasetOptions At(const std::string& root, int size = 512) {
   DatasetOptions o;
   o.root = root;
   o.size = size;
+  o.patch_size = 16;
   return o;
 }
 
@@ -214,16 +215,16 @@ TEST(Pfm, RoundTripAndMalformedFiles) {
 TEST(CropResize, RejectsOffCentrePrincipalPoints) {
   cv::Mat rgb(480, 640, CV_8UC3, cv::Scalar(1, 2, 3)), depth(480, 640, CV_32FC1, cv::Scalar(1));
   Intrinsics k = {500, 0, 100, 0, 500, 240, 0, 0, 1};
-  EXPECT_THROW(CropResizeView(512, &rgb, &depth, &k), Error);
+  EXPECT_THROW(CropResizeView(512, 16, &rgb, &depth, &k), Error);
   // Off-centre but allowed: cropped symmetrically around (400, 240) first.
   k = {500, 0, 400, 0, 500, 240, 0, 0, 1};
-  CropResizeView(512, &rgb, &depth, &k);
+  CropResizeView(512, 16, &rgb, &depth, &k);
   EXPECT_EQ(rgb.size(), cv::Size(512, 384));
   EXPECT_EQ(depth.size(), cv::Size(512, 384));
   // A portrait view becomes 384x512.
   cv::Mat prgb(640, 480, CV_8UC3, cv::Scalar(0)), pdepth(640, 480, CV_32FC1, cv::Scalar(1));
   Intrinsics pk = {500, 0, 240, 0, 500, 320, 0, 0, 1};
-  CropResizeView(512, &prgb, &pdepth, &pk);
+  CropResizeView(512, 16, &prgb, &pdepth, &pk);
   EXPECT_EQ(prgb.size(), cv::Size(384, 512));
 }
 

@@ -6,7 +6,8 @@
 #include <cmath>
 #include <filesystem>
 
-#include "test3r/eval/test_datasets.h"
+#include "test3r/eval/datasets_testing.h"
+#include "test3r/eval/model_eval.h"
 #include "test3r/model/weights.h"
 #include "test3r/recon/reconstruct.h"
 #include "test3r/synth/synth.h"
@@ -97,6 +98,7 @@ TEST(Runner, PerfectReconstructionScoresZeroAndAFailingSceneIsReported) {
   o.dataset = DatasetKind::kSynthetic;
   o.data.root = WriteSynthetic(d.path + "/data");
   o.data.size = 128;
+  o.data.patch_size = 16;
   o.out_dir = d.path + "/out";
   o.method = "stub";
   const std::unique_ptr<Dataset> dataset = Dataset::Open(o.dataset, o.data);
@@ -162,6 +164,7 @@ TEST(Runner, DepthBenchmarkAlignsTheKeyViewByTheMedian) {
   o.dataset = DatasetKind::kDtu;
   o.data.root = d.path;
   o.data.size = 128;
+  o.data.patch_size = 16;
   o.method = "stub";
   // The key view's ground truth sampled at the network pixels, times 3 (median alignment undoes
   // it); the other views get nothing useful.
@@ -226,12 +229,12 @@ TEST(Runner, EndToEndWithASmallRandomModel) {
   o.dataset = DatasetKind::kSynthetic;
   o.data.root = WriteSynthetic(d.path + "/data");
   o.data.size = 128;
+  o.data.patch_size = 16;
   o.out_dir = d.path + "/out";
   o.method = "random";
-  const EvalSummary s =
-      RunEvaluation(o, [&](std::vector<image::Image> images, const SceneContext&) {
-        return recon::ReconstructImages(net, std::move(images), ro).scene;
-      });
+  ModelEvalOptions mo;
+  mo.recon = ro;
+  const EvalSummary s = EvaluateModel(net, o, mo).summary;
   ASSERT_EQ(s.succeeded, 2) << s.scenes[0].error << " / " << s.scenes[1].error;
   for (const SceneResult& r : s.scenes) {
     EXPECT_TRUE(std::isfinite(r.reconstruction.acc) && r.reconstruction.acc > 0);

@@ -8,6 +8,7 @@
 
 #include "test3r/model/runtime.h"
 #include "test3r/util/error.h"
+#include "test3r/util/memory.h"
 
 namespace test3r::recon {
 
@@ -29,7 +30,10 @@ at::Tensor As4d(const at::Tensor& image, size_t index) {
   Fail("image ", index, ": expected a [1, 3, H, W] or [3, H, W] tensor, got ", image.sizes());
 }
 
-void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align::Edge>& edges) {
+void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align::Edge>& edges,
+                 const InferenceOptions& options) {
+  if (options.batch_size < 1)
+    FailOption("inference.batch_size", options.batch_size, "must be >= 1");
   if (images.empty()) Fail("inference: no images");
   const int n = static_cast<int>(images.size());
   for (int i = 0; i < n; ++i)
@@ -62,29 +66,46 @@ void AppendBatch(const model::HeadOutput& h1, const model::HeadOutput& h2,
   }
 }
 
-model::Encoded Gather(const std::vector<model::Encoded>& cache, const std::vector<int>& idx) {
-  std::vector<at::Tensor> tokens, positions;
-  for (int i : idx) {
-    tokens.push_back(cache[i].tokens);
-    positions.push_back(cache[i].positions);
-  }
-  model::Encoded e;
-  e.tokens = tokens.size() == 1 ? tokens[0] : torch::cat(tokens);
-  e.positions = positions.size() == 1 ? positions[0] : torch::cat(positions);
-  e.height = cache[idx[0]].height;
-  e.width = cache[idx[0]].width;
-  return e;
-}
-
 }  // namespace
+
+model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const at::Tensor& image2,
+                            PairStageSeconds* seconds) {
+  torch::NoGradGuard no_grad;
+  const c10::Device device = model::ModelDevice(net);
+  const at::Tensor x1 = As4d(image1, 0).to(device), x2 = As4d(image2, 1).to(device);
+  PairStageSeconds local;
+  PairStageSeconds& t = seconds ? *seconds : local;
+  auto start = Clock::now();
+  model::Encoded e1, e2;
+  if (SameShape(x1, x2)) {
+    const model::Encoded both = net->encode(torch::cat({x1, x2}));
+    e1 = both.Slice(0, 1);
+    e2 = both.Slice(1, 2);
+  } else {
+    e1 = net->encode(x1);
+    e2 = net->encode(x2);
+  }
+  Sync(device);
+  t.encoder = Since(start);
+  start = Clock::now();
+  const model::Decoded d = net->decode(e1, e2);
+  Sync(device);
+  t.decoder = Since(start);
+  start = Clock::now();
+  model::PairOutput out;
+  out.view1 = net->head(1, d.view1, e1.height, e1.width);
+  out.view2 = net->head(2, d.view2, e2.height, e2.width);
+  Sync(device);
+  t.heads = Since(start);
+  return out;
+}
 
 align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tensor>& images,
                                   const std::vector<align::Edge>& edges,
                                   const InferenceOptions& options, InferenceStats* stats,
                                   const InferenceProgress& progress) {
-  CheckInputs(images, edges);
-  if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
-  if (options.tune_malloc) align::TuneMallocForTensorLoops();
+  CheckInputs(images, edges, options);
+  if (options.tune_malloc) TuneMallocForTensorLoops();
   torch::NoGradGuard no_grad;
   const c10::Device device = model::ModelDevice(net);
   InferenceStats local;
@@ -119,8 +140,7 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
       model::Encoded e = net->encode(batch.size() == 1 ? batch[0] : torch::cat(batch));
       for (size_t k = 0; k < ids.size(); ++k) {
         const int64_t kk = static_cast<int64_t>(k);
-        cache[ids[k]] = model::Encoded{
-            e.tokens.slice(0, kk, kk + 1), e.positions.slice(0, kk, kk + 1), e.height, e.width, {}};
+        cache[ids[k]] = e.Slice(kk, kk + 1);
       }
       st.images_encoded += static_cast<int>(ids.size());
       ++st.encoder_batches;
@@ -137,19 +157,19 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   const int total = static_cast<int>(edges.size());
   const int batch = AllSameShape(images) ? options.batch_size : 1;
   for (int s = 0; s < total; s += batch) {
-    std::vector<int> idx1, idx2;
+    std::vector<model::Encoded> parts1, parts2;
     for (int e = s; e < std::min(total, s + batch); ++e) {
-      idx1.push_back(edges[e].first);
-      idx2.push_back(edges[e].second);
+      parts1.push_back(cache[edges[e].first]);
+      parts2.push_back(cache[edges[e].second]);
     }
-    const model::Encoded e1 = Gather(cache, idx1), e2 = Gather(cache, idx2);
+    const model::Encoded e1 = model::Encoded::Cat(parts1), e2 = model::Encoded::Cat(parts2);
     const model::Decoded d = net->decode(e1, e2);
     const model::HeadOutput h1 = net->head(1, d.view1, e1.height, e1.width);
     const model::HeadOutput h2 = net->head(2, d.view2, e2.height, e2.width);
     if (!h1.conf.defined() || !h2.conf.defined())
       Fail("inference: the model has no confidence output (conf_mode), which alignment needs");
     AppendBatch(h1, h2, &out);
-    st.pairs_decoded += static_cast<int>(idx1.size());
+    st.pairs_decoded += static_cast<int>(parts1.size());
     ++st.decoder_batches;
     if (progress) progress(std::min(total, s + batch), total);
   }
@@ -161,9 +181,8 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
 align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at::Tensor>& images,
                                        const std::vector<align::Edge>& edges,
                                        const InferenceOptions& options, InferenceStats* stats) {
-  CheckInputs(images, edges);
-  if (options.batch_size < 1) Fail("inference: batch size ", options.batch_size, " must be >= 1");
-  if (options.tune_malloc) align::TuneMallocForTensorLoops();
+  CheckInputs(images, edges, options);
+  if (options.tune_malloc) TuneMallocForTensorLoops();
   torch::NoGradGuard no_grad;
   const c10::Device device = model::ModelDevice(net);
   InferenceStats local;

@@ -9,7 +9,7 @@
 #include <functional>
 #include <vector>
 
-#include "test3r/align/global_aligner.h"
+#include "test3r/align/pair_predictions.h"
 #include "test3r/align/scene_graph.h"
 #include "test3r/model/dust3r.h"
 
@@ -20,8 +20,8 @@ struct InferenceOptions {
   // as upstream does. Also bounds the encoder batch (2 x batch_size images, like upstream's
   // symmetrised encoder batch).
   int batch_size = 8;
-  // align::TuneMallocForTensorLoops (glibc): keep freed large blocks instead of returning them to
-  // the OS and page-faulting them in again for the next batch (as the global aligner does).
+  // TuneMallocForTensorLoops (util/memory.h, glibc): keep freed large blocks instead of returning
+  // them to the OS and page-faulting them in again for the next batch (as the global aligner does).
   bool tune_malloc = true;
 };
 
@@ -37,6 +37,15 @@ struct InferenceStats {
 
 // Called after every decoder batch with the pairs done so far and the total.
 using InferenceProgress = std::function<void(int done, int total)>;
+
+struct PairStageSeconds {
+  double encoder = 0, decoder = 0, heads = 0;
+};
+
+// One pair the way upstream's model(view1, view2) runs it (same-size views encoded as one batch of
+// two), without autograd, on the model's device; with `seconds`, the time of each stage.
+model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const at::Tensor& image2,
+                            PairStageSeconds* seconds = nullptr);
 
 // images: one [1, 3, H, W] (or [3, H, W]) tensor per image, normalised as image::Image::tensor;
 // they are moved to the model's device. Tensors sharing storage (a duplicated single image) are

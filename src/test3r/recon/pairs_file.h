@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "test3r/align/global_aligner.h"
+#include "test3r/align/pair_predictions.h"
 #include "test3r/image/image.h"
 
 namespace test3r::recon {

@@ -9,8 +9,8 @@
 #include "test3r/align/clean_pointcloud.h"
 #include "test3r/align/scene_graph.h"
 #include "test3r/model/runtime.h"
+#include "test3r/pose/pair_viewer.h"
 #include "test3r/pose/pnp.h"
-#include "test3r/pose/reconstruct.h"
 #include "test3r/recon/sky.h"
 #include "test3r/util/error.h"
 
@@ -24,44 +24,47 @@ double Since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-}  // namespace
-
-std::vector<image::Image> LoadImages(const std::vector<std::string>& paths, int size,
-                                     bool square_ok, int patch_size) {
-  if (paths.empty()) Fail("no images to load");
-  std::vector<image::Image> images;
-  images.reserve(paths.size());
-  for (const auto& p : paths) images.push_back(image::LoadImage(p, size, square_ok, patch_size));
-  return images;
+int NumImages(const std::vector<align::Edge>& edges) {
+  int n = 0;
+  for (const auto& [i, j] : edges) n = std::max({n, i + 1, j + 1});
+  return n;
 }
 
-align::Scene AlignPredictions(const align::PairPredictions& predictions,
-                              const std::vector<image::Image>& images,
-                              const ReconstructOptions& options,
-                              const align::ProgressCallback& progress, bool* used_pair_viewer) {
-  align::GlobalAlignOptions ga = options.align;
+// Exactly the pairs (0, 1) and (1, 0): what upstream's demo hands to the PairViewer.
+bool IsOnePair(const std::vector<align::Edge>& e) {
+  return e.size() == 2 && e[0].first == e[1].second && e[0].second == e[1].first &&
+         std::min(e[0].first, e[0].second) == 0 && std::max(e[0].first, e[0].second) == 1;
+}
+
+// The optimiser's options with every default of the pipeline applied: OpenCV's PnP (upstream's),
+// known cameras, a known focal.
+align::GlobalAlignOptions AlignmentOptions(const ReconstructOptions& o,
+                                           const std::vector<image::Image>& images,
+                                           int num_images) {
+  align::GlobalAlignOptions ga = o.align;
   if (!ga.pnp) ga.pnp = pose::OpenCvPnpSolver();
-  if (options.focal < 0) Fail("known focal ", options.focal, " must be positive");
-  if (options.focal > 0 && !ga.known_focals.defined()) {
-    int n = 0;
-    for (const auto& [i, j] : predictions.edges) n = std::max({n, i + 1, j + 1});
-    ga.known_focals = torch::full({n}, options.focal, torch::kFloat64);
-  }
+  if (o.known_cameras) ApplyKnownCameras(*o.known_cameras, images, &ga);
+  if (o.focal > 0 && !ga.known_focals.defined())
+    ga.known_focals = torch::full({num_images}, o.focal, torch::kFloat64);
+  return ga;
+}
+
+align::Scene Align(const align::PairPredictions& predictions,
+                   const std::vector<image::Image>& images, const ReconstructOptions& o,
+                   const align::GlobalAlignOptions& ga, const align::ProgressCallback& progress,
+                   bool* used_pair_viewer) {
   const bool known = ga.known_poses.defined() || ga.known_focals.defined();
   align::Scene scene;
-  bool viewer = false;
-  const auto& e = predictions.edges;
-  const bool two = e.size() == 2 && e[0].first == e[1].second && e[0].second == e[1].first &&
-                   std::min(e[0].first, e[0].second) == 0 && std::max(e[0].first, e[0].second) == 1;
-  if (options.pair_viewer_for_two && !known && two) {
-    scene = pose::ReconstructScene(predictions, ga, progress);  // its pair viewer
-    viewer = true;
+  *used_pair_viewer = o.pair_viewer_for_two && !known && IsOnePair(predictions.edges);
+  if (*used_pair_viewer) {
+    pose::PairViewerOptions viewer;
+    viewer.min_conf_thr = ga.min_conf_thr;
+    scene = pose::PairViewer(predictions, viewer).scene;
   } else {
     scene = align::GlobalAlign(predictions, ga, progress);
   }
-  if (used_pair_viewer) *used_pair_viewer = viewer;
-  if (options.clean_depth) align::CleanPointcloud(scene, ga.min_conf_thr);
-  if (options.mask_sky) {
+  if (o.clean_depth) align::CleanPointcloud(scene, ga.min_conf_thr);
+  if (o.mask_sky) {
     for (size_t i = 0; i < scene.conf.size() && i < images.size(); ++i) {
       if (!images[i].rgb.defined()) continue;
       const at::Tensor sky = SegmentSky(images[i].rgb).to(scene.conf[i].device());
@@ -75,54 +78,89 @@ align::Scene AlignPredictions(const align::PairPredictions& predictions,
   return scene;
 }
 
-std::function<void(model::Dust3r&, const std::vector<image::Image>&)> TestTimeTrainingHook(
-    const ttt::TuneOptions& options, ttt::TuneResult* result, const ttt::TuneProgress& progress) {
-  return [options, result, progress](model::Dust3r& net, const std::vector<image::Image>& images) {
-    const auto device = model::ModelDevice(net);
-    std::vector<at::Tensor> tensors;
-    for (const auto& im : images) tensors.push_back(im.tensor.to(device));
-    ttt::TuneResult r = ttt::Tune(net, tensors, options, progress);
-    if (result) *result = std::move(r);
-  };
+}  // namespace
+
+void ReconstructOptions::Validate() const {
+  if (size < 0) FailOption("size", size, "must be >= 0 (0: the model's own input size)");
+  if (inference.batch_size < 1)
+    FailOption("inference.batch_size", inference.batch_size, "must be >= 1");
+  if (align.schedule != "cosine" && align.schedule != "linear")
+    FailOption("align.schedule", align.schedule, "expected cosine or linear");
+  if (align.niter < 0) FailOption("align.niter", align.niter, "must be >= 0");
+  if (!(align.lr > 0)) FailOption("align.lr", align.lr, "must be > 0");
+  if (!(focal >= 0)) FailOption("focal", focal, "must be > 0 (or 0 to estimate it)");
 }
 
-ReconstructResult ReconstructImages(model::Dust3r& net, std::vector<image::Image> images,
-                                    const ReconstructOptions& options,
-                                    const ReconstructHooks& hooks) {
-  if (images.empty()) Fail("no images to reconstruct");
+image::Resize NetworkInput(const model::ModelConfig& config, int size, bool square_ok) {
+  const model::InputSize input = config.Input(size);
+  return {input.size, input.patch_size, square_ok};
+}
+
+std::vector<image::Image> LoadImages(const std::vector<std::string>& paths,
+                                     const image::Resize& resize) {
+  if (paths.empty()) Fail("no images to load");
+  std::vector<image::Image> images;
+  images.reserve(paths.size());
+  for (const auto& p : paths) images.push_back(image::LoadImage(p, resize));
+  return images;
+}
+
+ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const ReconstructOptions& o,
+                              const ReconstructHooks& hooks) {
+  o.Validate();
+  const int sources = !input.paths.empty() + input.predictions.has_value() +
+                      (!input.images.empty() && !input.predictions);
+  if (sources != 1) Fail("reconstruct: give image files, images or pair predictions (one of them)");
   ReconstructResult r;
-  if (images.size() == 1) images.push_back(images[0]);  // upstream duplicates a lone image
-  r.images = std::move(images);
-
   auto start = Clock::now();
-  if (hooks.before_inference) hooks.before_inference(net, r.images);
-  r.seconds.ttt = Since(start);
+  if (input.predictions) {
+    if (o.ttt) Fail("Test3R needs the network; saved pair predictions cannot be tuned");
+    r.predictions = std::move(*input.predictions);
+    r.pairs = r.predictions.edges;
+    r.images = std::move(input.images);
+  } else {
+    if (net == nullptr) Fail("reconstruct: images need a network");
+    if (!input.paths.empty())
+      input.images = LoadImages(input.paths, NetworkInput((*net)->config(), o.size, o.square_ok));
+    if (input.images.size() == 1) input.images.push_back(input.images[0]);  // as upstream
+    r.images = std::move(input.images);
+    try {
+      r.pairs = align::MakePairs(static_cast<int>(r.images.size()), o.scene_graph, true);
+    } catch (const OptionError&) {
+      throw;
+    } catch (const Error& e) {
+      FailOption("scene_graph", o.scene_graph, e.what());
+    }
+    if (r.pairs.empty()) FailOption("scene_graph", o.scene_graph, "gives no pairs");
+  }
+  r.seconds.load = Since(start);
+  // Everything about the inputs is checked before the network runs.
+  const int n = input.predictions ? NumImages(r.pairs) : static_cast<int>(r.images.size());
+  const align::GlobalAlignOptions ga = AlignmentOptions(o, r.images, n);
+
+  if (!input.predictions) {
+    model::Dust3r& model = *net;
+    start = Clock::now();
+    if (o.ttt) {
+      const c10::Device device = model::ModelDevice(model);
+      std::vector<at::Tensor> tensors;
+      for (const auto& im : r.images) tensors.push_back(im.tensor.to(device));
+      r.tuning = ttt::Tune(model, tensors, *o.ttt, hooks.ttt_progress);
+    }
+    r.seconds.ttt = Since(start);
+
+    start = Clock::now();
+    std::vector<at::Tensor> tensors;
+    for (const auto& im : r.images) tensors.push_back(im.tensor);
+    r.predictions =
+        InferPairs(model, tensors, r.pairs, o.inference, &r.inference, hooks.inference_progress);
+    r.seconds.inference = Since(start);
+    if (hooks.after_inference) hooks.after_inference(r);
+  }
 
   start = Clock::now();
-  r.pairs = align::MakePairs(static_cast<int>(r.images.size()), options.scene_graph, true);
-  if (r.pairs.empty()) Fail("scene graph ", options.scene_graph, " gives no pairs");
-  std::vector<at::Tensor> tensors;
-  for (const auto& im : r.images) tensors.push_back(im.tensor);
-  r.predictions =
-      InferPairs(net, tensors, r.pairs, options.inference, &r.inference, hooks.inference_progress);
-  r.seconds.inference = Since(start);
-  if (hooks.after_inference) hooks.after_inference(r);
-
-  start = Clock::now();
-  r.scene = AlignPredictions(r.predictions, r.images, options, hooks.alignment_progress,
-                             &r.used_pair_viewer);
+  r.scene = Align(r.predictions, r.images, o, ga, hooks.alignment_progress, &r.used_pair_viewer);
   r.seconds.alignment = Since(start);
-  return r;
-}
-
-ReconstructResult Reconstruct(model::Dust3r& net, const std::vector<std::string>& paths,
-                              const ReconstructOptions& options, const ReconstructHooks& hooks) {
-  const auto start = Clock::now();
-  std::vector<image::Image> images =
-      LoadImages(paths, options.size, options.square_ok, net->config().patch_size);
-  const double load = Since(start);
-  ReconstructResult r = ReconstructImages(net, std::move(images), options, hooks);
-  r.seconds.load = load;
   return r;
 }
 

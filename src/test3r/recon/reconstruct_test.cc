@@ -10,14 +10,14 @@
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
+#include "test3r/align/alignment_testing.h"
 #include "test3r/align/geometry.h"
 #include "test3r/align/scene_graph.h"
-#include "test3r/align/test_support.h"
+#include "test3r/align/synthetic_scene.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/model/weights.h"
 #include "test3r/recon/pairs_file.h"
 #include "test3r/recon/sky.h"
-#include "test3r/recon/synthetic.h"
 #include "test3r/util/error.h"
 #include "test3r/util/testing.h"
 
@@ -44,15 +44,19 @@ TEST(Reconstruct, RunsThePipelineWithHooks) {
   at::set_num_threads(1);
   model::Dust3r net = model::RandomModel(model::ReadConfigFile(SmallConfig()), 3);
   std::vector<image::Image> images;
-  for (int i = 0; i < 3; ++i) images.push_back(image::PreprocessRgb(Picture(96, 72, i), 224));
+  for (int i = 0; i < 3; ++i)
+    images.push_back(image::PreprocessRgb(Picture(96, 72, i), NetworkInput(net->config(), 224)));
   ReconstructOptions opt;
   opt.size = 224;
   opt.align.niter = 5;
-  int before = 0, after = 0, steps = 0;
+  opt.ttt = ttt::TuneOptions();
+  opt.ttt->prompt_length = 2;
+  opt.ttt->triplets.max_triplets = 2;
+  int tuned = 0, after = 0, steps = 0;
   ReconstructHooks hooks;
-  hooks.before_inference = [&](model::Dust3r&, const std::vector<image::Image>& ims) {
-    ++before;
-    EXPECT_EQ(ims.size(), 3u);
+  hooks.ttt_progress = [&](int, int total, double) {
+    ++tuned;
+    EXPECT_EQ(total, 2);
   };
   hooks.after_inference = [&](const ReconstructResult& r) {
     ++after;
@@ -60,8 +64,10 @@ TEST(Reconstruct, RunsThePipelineWithHooks) {
     EXPECT_EQ(r.inference.images_encoded, 3);
   };
   hooks.alignment_progress = [&](int, double) { ++steps; };
-  const ReconstructResult r = ReconstructImages(net, images, opt, hooks);
-  EXPECT_EQ(before, 1);
+  const ReconstructResult r = Reconstruct(&net, {{}, images, {}}, opt, hooks);
+  ASSERT_TRUE(r.tuning.has_value());  // Test3R ran on the three images before the inference
+  EXPECT_EQ(r.tuning->num_triplets, 2);
+  EXPECT_EQ(tuned, 2);
   EXPECT_EQ(after, 1);
   EXPECT_EQ(steps, 5);
   EXPECT_FALSE(r.used_pair_viewer);
@@ -77,8 +83,9 @@ TEST(Reconstruct, LoneImageIsDuplicatedAndUsesThePairViewer) {
   model::Dust3r net = model::RandomModel(model::ReadConfigFile(SmallConfig()), 3);
   ReconstructOptions opt;
   opt.size = 224;
-  const ReconstructResult r =
-      ReconstructImages(net, {image::PreprocessRgb(Picture(80, 80, 5), 224)}, opt);
+  const ReconstructResult r = Reconstruct(
+      &net, {{}, {image::PreprocessRgb(Picture(80, 80, 5), NetworkInput(net->config(), 224))}, {}},
+      opt);
   EXPECT_EQ(r.images.size(), 2u);
   EXPECT_EQ(r.inference.images_encoded, 1);
   EXPECT_TRUE(r.used_pair_viewer);
@@ -87,23 +94,23 @@ TEST(Reconstruct, LoneImageIsDuplicatedAndUsesThePairViewer) {
 
 TEST(Reconstruct, LoadImagesNamesTheMissingFile) {
   try {
-    LoadImages({"/no/such/picture.jpg"}, 224);
+    LoadImages({"/no/such/picture.jpg"}, {224, 16});
     FAIL() << "no error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("/no/such/picture.jpg"), std::string::npos);
   }
-  EXPECT_THROW(LoadImages({}, 224), Error);
+  EXPECT_THROW(LoadImages({}, {224, 16}), Error);
 }
 
 TEST(Align, SyntheticPredictionsGiveTheGroundTruthCameras) {
   at::set_num_threads(1);  // small tensors: threads only add synchronisation
   const auto edges = align::MakePairs(4);
-  const SyntheticScene s = MakeSyntheticScene(4, edges, 48, 64, 1);
+  const align::SyntheticScene s = align::MakeSyntheticScene(4, edges, 48, 64, 1);
   ReconstructOptions opt;
   opt.align.niter = 150;
-  bool viewer = true;
-  const align::Scene scene = AlignPredictions(s.predictions, {}, opt, {}, &viewer);
-  EXPECT_FALSE(viewer);
+  const ReconstructResult aligned = Reconstruct(nullptr, {{}, {}, s.predictions}, opt);
+  const align::Scene& scene = aligned.scene;
+  EXPECT_FALSE(aligned.used_pair_viewer);
   // Independently of upstream: the cameras after a similarity alignment (as the pose tests).
   const align::testing::CameraErrors err =
       align::testing::CompareCamerasSim3(scene.poses_c2w, s.cams_to_world);
@@ -120,27 +127,25 @@ TEST(Align, SyntheticPredictionsGiveTheGroundTruthCameras) {
   // A known focal is kept as given.
   opt.focal = 50;
   opt.align.niter = 10;
-  const align::Scene fixed = AlignPredictions(s.predictions, {}, opt);
+  const align::Scene fixed = Reconstruct(nullptr, {{}, {}, s.predictions}, opt).scene;
   EXPECT_LT((fixed.focals - 50).abs().max().item<double>(), 1e-4);
   opt.focal = -1;
-  EXPECT_THROW(AlignPredictions(s.predictions, {}, opt), Error);
+  EXPECT_THROW(Reconstruct(nullptr, {{}, {}, s.predictions}, opt), Error);
 }
 
 TEST(Align, TwoImagesUseThePairViewerUnlessTheFocalIsKnown) {
-  const SyntheticScene s = MakeSyntheticScene(2, align::MakePairs(2), 32, 48, 2);
+  const align::SyntheticScene s = align::MakeSyntheticScene(2, align::MakePairs(2), 32, 48, 2);
   ReconstructOptions opt;
-  bool viewer = false;
-  AlignPredictions(s.predictions, {}, opt, {}, &viewer);
-  EXPECT_TRUE(viewer);
+  EXPECT_TRUE(Reconstruct(nullptr, {{}, {}, s.predictions}, opt).used_pair_viewer);
   opt.focal = 40;
   opt.align.niter = 3;
-  const align::Scene scene = AlignPredictions(s.predictions, {}, opt, {}, &viewer);
-  EXPECT_FALSE(viewer);
-  EXPECT_EQ(scene.loss_curve.size(), 3u);
+  const ReconstructResult r = Reconstruct(nullptr, {{}, {}, s.predictions}, opt);
+  EXPECT_FALSE(r.used_pair_viewer);
+  EXPECT_EQ(r.scene.loss_curve.size(), 3u);
 }
 
 TEST(Align, MaskSkyZeroesTheSkyConfidence) {
-  const SyntheticScene s = MakeSyntheticScene(3, align::MakePairs(3), 32, 48, 3);
+  const align::SyntheticScene s = align::MakeSyntheticScene(3, align::MakePairs(3), 32, 48, 3);
   std::vector<image::Image> images(3);
   for (auto& im : images) {
     im.height = 32;
@@ -155,7 +160,7 @@ TEST(Align, MaskSkyZeroesTheSkyConfidence) {
   opt.align.niter = 2;
   opt.mask_sky = true;
   opt.clean_depth = true;
-  const align::Scene scene = AlignPredictions(s.predictions, images, opt);
+  const align::Scene scene = Reconstruct(nullptr, {{}, images, s.predictions}, opt).scene;
   for (int i = 0; i < 3; ++i) {
     EXPECT_EQ(scene.conf[i].narrow(0, 0, 16).max().item<double>(), 0.0);
     EXPECT_FALSE(scene.masks[i].narrow(0, 0, 16).any().item<bool>());
@@ -195,7 +200,7 @@ TEST(Sky, BlueHueIsReadWithUpstreamsChannelSwap) {
 
 TEST(PairsFile, RoundTripsSameAndMixedSizes) {
   const std::string dir = test3r::testing::MakeTempDir("t3pairs");
-  SyntheticScene s = MakeSyntheticScene(3, align::MakePairs(3), 16, 32, 4);
+  align::SyntheticScene s = align::MakeSyntheticScene(3, align::MakePairs(3), 16, 32, 4);
   std::vector<image::Image> images(3);
   for (int i = 0; i < 3; ++i) {
     images[i].height = 16;
@@ -225,7 +230,7 @@ TEST(PairsFile, RoundTripsSameAndMixedSizes) {
   EXPECT_EQ(raw.at("pred1.pts3d").sizes(), (std::vector<int64_t>{6, 16, 32, 3}));
 
   // Mixed sizes: one tensor per edge; no images.
-  SyntheticScene other = MakeSyntheticScene(3, align::MakePairs(3), 32, 16, 5);
+  align::SyntheticScene other = align::MakeSyntheticScene(3, align::MakePairs(3), 32, 16, 5);
   align::PairPredictions mixed = s.predictions;
   for (size_t e = 0; e < mixed.edges.size(); ++e) {
     if (mixed.edges[e].first == 2) {

@@ -47,6 +47,7 @@ eval::DatasetOptions DataOptions(const std::string& root) {
   eval::DatasetOptions d;
   d.root = root;
   d.size = 64;
+  d.patch_size = 16;
   return d;
 }
 
@@ -195,6 +196,7 @@ TEST(BundledModel, PredictsUnseenInDomainScenes) {
   eval::DatasetOptions d;
   d.root = dir;
   d.size = 128;
+  d.patch_size = 16;
   const PairSampler data(eval::DatasetKind::kSynthetic, d);
   std::mt19937_64 rng(0);
   const PairBatch b = data.Sample(8, rng);

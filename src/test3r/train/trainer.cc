@@ -11,13 +11,13 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
-#include "test3r/align/global_aligner.h"
 #include "test3r/io/json.h"
 #include "test3r/model/runtime.h"
 #include "test3r/model/weights.h"
 #include "test3r/train/loss.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/memory.h"
 
 namespace fs = std::filesystem;
 
@@ -105,16 +105,16 @@ std::vector<StepLog> ReadLossCsv(const std::string& path) {
 
 TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOptions& o, bool resume,
                   const TrainProgress& progress) {
-  if (o.steps <= 0) Fail("--steps must be positive, got ", o.steps);
-  if (o.batch <= 0) Fail("--batch must be positive, got ", o.batch);
-  if (!(o.lr > 0)) Fail("--lr must be positive, got ", o.lr);
+  if (o.steps <= 0) FailOption("steps", o.steps, "must be positive");
+  if (o.batch <= 0) FailOption("batch", o.batch, "must be positive");
+  if (!(o.lr > 0)) FailOption("lr", o.lr, "must be positive");
   if (o.out_dir.empty()) Fail("train: no output directory");
   std::error_code ec;
   fs::create_directories(o.out_dir, ec);
   if (ec) Fail("cannot create directory ", o.out_dir, ": ", ec.message());
 
   torch::AutoGradMode grad_mode(true);  // also under a caller's NoGradGuard
-  align::TuneMallocForTensorLoops();    // the same large blocks are reallocated every step
+  TuneMallocForTensorLoops();           // the same large blocks are reallocated every step
   const torch::Device device = model::ModelDevice(model);
   for (auto& p : model->parameters()) p.set_requires_grad(true);
   model->train();
@@ -143,7 +143,7 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
   }
 
   if (result.first_step >= o.steps) {
-    Fail(o.out_dir, ": already trained for ", result.first_step, " steps (--steps ", o.steps, ")");
+    Fail(o.out_dir, ": already trained for ", result.first_step, " steps (steps ", o.steps, ")");
   }
 
   const auto start = std::chrono::steady_clock::now();
@@ -164,7 +164,8 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
     entry.lr = lr;
     entry.loss = loss.total.item<double>();
     if (!std::isfinite(entry.loss)) {
-      Fail("training diverged at step ", entry.step, " (loss ", entry.loss, "); lower --lr");
+      Fail("training diverged at step ", entry.step, " (loss ", entry.loss,
+           "); lower the learning rate");
     }
     optimizer.step();
     entry.regr1 = loss.regr1;

@@ -1,4 +1,4 @@
-#include "test3r/export/exporter.h"
+#include "test3r/exporter/exporter.h"
 
 #include <torch/torch.h>
 
@@ -12,7 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "test3r/align/geometry.h"
-#include "test3r/export/internal.h"
+#include "test3r/exporter/internal.h"
 #include "test3r/io/json.h"
 #include "test3r/io/npy.h"
 #include "test3r/io/ply.h"
@@ -320,61 +320,34 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
   return summary;
 }
 
-KnownCameras ReadCamerasJson(const std::string& path) {
-  const nlohmann::json j = io::ReadJsonFile(path);
-  if (!j.is_object() || !j.contains("images") || !j["images"].is_array() || j["images"].empty())
-    Fail(path, ": expected an object with a non-empty \"images\" list (cameras.json format)");
-  const auto& list = j["images"];
-  const int64_t n = static_cast<int64_t>(list.size());
-  KnownCameras k;
-  k.cams_to_world = torch::zeros({n, 4, 4}, torch::kFloat32);
-  k.focals = torch::zeros({n}, torch::kFloat32);
-  k.principal_points = torch::zeros({n, 2}, torch::kFloat32);
-  for (int64_t i = 0; i < n; ++i) {
-    const auto& e = list[i];
-    try {
-      const auto m = e.at("cam_to_world").get<std::vector<std::vector<double>>>();
-      if (m.size() != 4) throw std::runtime_error("rows");
-      for (int r = 0; r < 4; ++r) {
-        if (m[r].size() != 4) throw std::runtime_error("cols");
-        for (int c = 0; c < 4; ++c) k.cams_to_world[i][r][c] = m[r][c];
-      }
-      const auto K = e.at("K").get<std::vector<std::vector<double>>>();
-      if (K.size() != 3 || K[0].size() != 3 || K[1].size() != 3) throw std::runtime_error("K");
-      if (std::abs(K[0][0] - K[1][1]) > 1e-6 * std::abs(K[0][0]))
-        Fail(path, ": images[", i, "].K has fx ", K[0][0], " != fy ", K[1][1],
-             " (DUSt3R uses one focal)");
-      k.focals[i] = K[0][0];
-      k.principal_points[i][0] = K[0][2];
-      k.principal_points[i][1] = K[1][2];
-      k.paths.push_back(e.value("path", std::string()));
-      k.sizes.push_back({e.value("height", 0), e.value("width", 0)});
-    } catch (const Error&) {
-      throw;
-    } catch (const std::exception&) {
-      Fail(path, ": images[", i, "] needs cam_to_world (4x4) and K (3x3) number arrays");
-    }
-    if (!(k.focals[i].item<double>() > 0))
-      Fail(path, ": images[", i, "].K has a non-positive focal");
-  }
-  return k;
+namespace {
+void AppendPoints(const at::Tensor& pts, const at::Tensor& conf, const at::Tensor& rgb,
+                  io::PointCloud* cloud) {
+  at::Tensor p = pts.to(torch::kCPU, torch::kFloat32).reshape({-1, 3}).contiguous();
+  at::Tensor c = conf.to(torch::kCPU, torch::kFloat32).reshape({-1}).contiguous();
+  at::Tensor colour = rgb.reshape({-1, 3}).contiguous();
+  cloud->xyz.insert(cloud->xyz.end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
+  cloud->confidence.insert(cloud->confidence.end(), c.data_ptr<float>(),
+                           c.data_ptr<float>() + c.numel());
+  cloud->rgb.insert(cloud->rgb.end(), colour.data_ptr<uint8_t>(),
+                    colour.data_ptr<uint8_t>() + colour.numel());
 }
+}  // namespace
 
-void ApplyKnownCameras(const KnownCameras& cameras, const std::vector<image::Image>& images,
-                       const std::string& source, align::GlobalAlignOptions* options) {
-  const int64_t n = cameras.cams_to_world.size(0);
-  if (n != static_cast<int64_t>(images.size()))
-    Fail(source, ": ", n, " cameras for ", images.size(), " images");
-  for (int64_t i = 0; i < n; ++i) {
-    const auto& hw = cameras.sizes[i];
-    if ((hw[0] || hw[1]) && (hw[0] != images[i].height || hw[1] != images[i].width))
-      Fail(source, ": images[", i, "] is ", hw[1], "x", hw[0], " but image ", images[i].path,
-           " is ", images[i].width, "x", images[i].height, " at this --size");
-  }
-  options->known_poses = cameras.cams_to_world;
-  options->known_focals = cameras.focals;
-  options->known_pp = cameras.principal_points;
-  options->init = "known_poses";
+size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at::Tensor& pts3d_2,
+                  const at::Tensor& conf_2, const image::Image& image1, const image::Image& image2,
+                  const std::string& out_dir) {
+  MakeDir(out_dir);
+  const fs::path out(out_dir);
+  io::SaveNpy((out / "pts3d_1.npy").string(), pts3d_1.to(torch::kFloat32));
+  io::SaveNpy((out / "conf_1.npy").string(), conf_1.to(torch::kFloat32));
+  io::SaveNpy((out / "pts3d_2.npy").string(), pts3d_2.to(torch::kFloat32));
+  io::SaveNpy((out / "conf_2.npy").string(), conf_2.to(torch::kFloat32));
+  io::PointCloud cloud;
+  AppendPoints(pts3d_1, conf_1, image1.rgb, &cloud);
+  AppendPoints(pts3d_2, conf_2, image2.rgb, &cloud);
+  io::WritePly((out / "preview.ply").string(), cloud);
+  return cloud.size();
 }
 
 }  // namespace test3r::exporter

@@ -11,7 +11,7 @@
 #include <limits>
 #include <sstream>
 
-#include "test3r/export/internal.h"
+#include "test3r/exporter/internal.h"
 #include "test3r/util/error.h"
 
 namespace test3r::exporter::internal {

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <sstream>
 
-#include "test3r/export/internal.h"
+#include "test3r/exporter/internal.h"
 
 namespace test3r::exporter::internal {
 

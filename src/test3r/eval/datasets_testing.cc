@@ -1,6 +1,6 @@
-// The writers of test_datasets.h (a *_test.cc so that it is built into the test binary only).
+// The writers of datasets_testing.h (a *_testing.cc: built into the test-support library only).
 
-#include "test3r/eval/test_datasets.h"
+#include "test3r/eval/datasets_testing.h"
 
 #include <cmath>
 #include <cstring>

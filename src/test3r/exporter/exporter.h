@@ -55,19 +55,12 @@ Intrinsics ToOriginal(const Intrinsics& network, const image::Image& image);
 ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Image>& images,
                           const std::string& out_dir, const ExportOptions& options = {});
 
-// Poses and intrinsics read back from a cameras.json that ExportScene wrote (for known poses).
-struct KnownCameras {
-  at::Tensor cams_to_world;     // [n, 4, 4] float32
-  at::Tensor focals;            // [n] network pixels
-  at::Tensor principal_points;  // [n, 2] network pixels
-  std::vector<std::string> paths;
-  std::vector<std::array<int, 2>> sizes;  // network (height, width)
-};
-KnownCameras ReadCamerasJson(const std::string& path);
-// Sets known poses, focals and principal points (init "known_poses") after checking that the
-// cameras match the images in count and network size; `source` names the file in errors.
-void ApplyKnownCameras(const KnownCameras& cameras, const std::vector<image::Image>& images,
-                       const std::string& source, align::GlobalAlignOptions* options);
+// One pair's network output (test3r infer): pts3d_1.npy, conf_1.npy, pts3d_2.npy (view 2 in
+// camera 1's frame), conf_2.npy as float32, and preview.ply with both views' points coloured by
+// the images' pixels. pts [H, W, 3], conf [H, W] of each view. Returns the preview's point count.
+size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at::Tensor& pts3d_2,
+                  const at::Tensor& conf_2, const image::Image& image1, const image::Image& image2,
+                  const std::string& out_dir);
 
 // The quaternion (w, x, y, z), w >= 0, of a rotation matrix [3, 3] (COLMAP's order).
 std::array<double, 4> RotationToQuaternionWxyz(const at::Tensor& rotation);

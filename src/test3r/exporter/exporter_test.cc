@@ -1,7 +1,7 @@
 // Every export of a synthetic ground-truth scene read back: scene.npz, scene.ply, scene.glb, the
 // COLMAP model (its points reproject onto their observations), cameras.json and the depth maps.
 
-#include "test3r/export/exporter.h"
+#include "test3r/exporter/exporter.h"
 
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
@@ -17,9 +17,9 @@
 
 #include "test3r/align/geometry.h"
 #include "test3r/align/scene_graph.h"
+#include "test3r/align/synthetic_scene.h"
 #include "test3r/io/npy.h"
 #include "test3r/io/ply.h"
-#include "test3r/recon/synthetic.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/testing.h"
@@ -72,7 +72,7 @@ class Export : public ::testing::Test {
   void SetUp() override {
     at::set_num_threads(1);
     dir_ = test3r::testing::MakeTempDir("t3export");
-    const recon::SyntheticScene s = recon::MakeSyntheticScene(kN, align::MakePairs(kN), kH, kW, 1);
+    const align::SyntheticScene s = align::MakeSyntheticScene(kN, align::MakePairs(kN), kH, kW, 1);
     focal_ = s.focal;
     scene_.poses_c2w = s.cams_to_world;
     scene_.focals = torch::full({kN}, focal_);
@@ -270,26 +270,6 @@ TEST_F(Export, CamerasJsonAndDepthMapsReadBack) {
   const at::Tensor d = scene_.depthmaps[1];
   EXPECT_NEAR(png.at<uint16_t>(10, 20) * scale, d[10][20].item<double>(), scale);
   EXPECT_TRUE(io::LoadNpy(Out() + "/" + e["depth_npy"].get<std::string>()).equal(d));
-
-  const KnownCameras k = ReadCamerasJson(Out() + "/cameras.json");
-  EXPECT_TRUE(k.cams_to_world.allclose(scene_.poses_c2w, 1e-5, 1e-6));
-  EXPECT_NEAR(k.focals[2].item<double>(), focal_, 1e-4);
-  align::GlobalAlignOptions opt;
-  ApplyKnownCameras(k, images_, "cameras.json", &opt);
-  EXPECT_EQ(opt.init, "known_poses");
-  EXPECT_TRUE(opt.known_pp.defined());
-  std::vector<image::Image> fewer(images_.begin(), images_.begin() + 2);
-  EXPECT_THROW(ApplyKnownCameras(k, fewer, "cameras.json", &opt), Error);
-  std::vector<image::Image> other = images_;
-  other[0].width = 32;
-  EXPECT_THROW(ApplyKnownCameras(k, other, "cameras.json", &opt), Error);
-  WriteFileAtomic(dir_ + "/bad.json", "{\"images\": [{\"K\": 1}]}");
-  try {
-    ReadCamerasJson(dir_ + "/bad.json");
-    FAIL() << "no error";
-  } catch (const Error& err) {
-    EXPECT_NE(std::string(err.what()).find("bad.json"), std::string::npos);
-  }
 }
 
 TEST_F(Export, ImagesWithoutPixelsAreGrey) {

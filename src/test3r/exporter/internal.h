@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "test3r/export/exporter.h"
+#include "test3r/exporter/exporter.h"
 
 namespace test3r::exporter::internal {
 

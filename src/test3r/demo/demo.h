@@ -1,0 +1,61 @@
+#pragma once
+
+// test3r demo: renders a held-out synthetic scene (a style and focal range the bundled model never
+// saw in training), reconstructs it with a model without Test3R, with Test3R (deep prompts) and
+// with Test3R-S (shallow), scores each against the ground truth and exports each reconstruction.
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "test3r/eval/metrics.h"
+#include "test3r/model/dust3r.h"
+#include "test3r/recon/reconstruct.h"
+#include "test3r/synth/synth.h"
+#include "test3r/ttt/tuner.h"
+
+namespace test3r::demo {
+
+struct DemoOptions {
+  std::string out_dir = "demo_out";
+  // The held-out domain of docs/results.md.
+  uint64_t scene_seed = 4242;
+  std::string style = "pastel";
+  int views = 5;
+  double focal_min = 1.2, focal_max = 1.6;  // image widths
+  // Test3R settings, chosen on the validation scenes of docs/results.md (not the test scenes).
+  ttt::TuneOptions tune = DefaultTuning();
+  static ttt::TuneOptions DefaultTuning();
+};
+
+struct DemoRun {
+  std::string label;  // "DUSt3R", "DUSt3R + Test3R", "DUSt3R + Test3R-S"
+  std::string dir;    // its exports, under out_dir
+  std::optional<ttt::TuneOptions> tune;
+  bool ok = false;
+  std::string error;  // when !ok
+  eval::ReconstructionMetrics metrics;
+  double seconds = 0;  // Test3R + inference + alignment
+};
+
+struct DemoResult {
+  synth::SynthOptions scene;
+  std::string scene_dir;
+  std::vector<DemoRun> runs;
+};
+
+struct DemoHooks {
+  std::function<void(const DemoResult& so_far)> scene_ready;  // after the scene is rendered
+  std::function<void(const DemoRun& run)> run_started;
+  std::function<void(const DemoRun& run, const recon::ReconstructResult& result)> run_finished;
+  recon::ReconstructHooks reconstruct;
+};
+
+DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHooks& hooks = {});
+
+// The metric table: one row per run (Acc, Acc-med, Comp, Comp-med, NC, NC-med).
+std::string FormatDemoTable(const DemoResult& result);
+
+}  // namespace test3r::demo

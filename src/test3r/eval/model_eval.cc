@@ -1,0 +1,95 @@
+#include "test3r/eval/model_eval.h"
+
+#include <filesystem>
+#include <sstream>
+
+#include "test3r/model/prompts.h"
+#include "test3r/util/error.h"
+#include "test3r/util/fs.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::eval {
+
+ttt::TuneOptions ModelEvalOptions::Tuning(DatasetKind dataset) const {
+  ttt::TuneOptions tune = recon.ttt.value_or(ttt::TuneOptions());
+  if (paper_lr) {
+    const double paper = ttt::TuneOptions::DatasetLearningRate(DatasetName(dataset));
+    if (paper > 0) tune.lr = paper;
+  }
+  return tune;
+}
+
+void ModelEvalOptions::Validate() const {
+  if (recon.ttt && !load_prompts_dir.empty())
+    FailOption("load_prompts_dir", load_prompts_dir, "give Test3R tuning or prompts, not both");
+  if (!save_prompts_dir.empty() && !recon.ttt)
+    FailOption("save_prompts_dir", save_prompts_dir, "needs Test3R tuning");
+  if (!load_prompts_dir.empty() && !fs::is_directory(load_prompts_dir))
+    FailOption("load_prompts_dir", load_prompts_dir, "not a directory");
+}
+
+std::string PromptFileName(const std::string& scene) {
+  std::string name = scene;
+  for (char& c : name)
+    if (c == '/' || c == '\\') c = '_';
+  return name + ".safetensors";
+}
+
+ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const ModelEvalOptions& m,
+                              const SceneProgress& progress, const recon::ReconstructHooks& hooks) {
+  m.Validate();
+  const model::InputSize input = net->config().Input(m.recon.size);
+  options.data.size = input.size;
+  options.data.patch_size = input.patch_size;
+  recon::ReconstructOptions recon = m.recon;
+  if (recon.ttt) recon.ttt = m.Tuning(options.dataset);
+  if (!m.save_prompts_dir.empty()) {
+    std::error_code ec;
+    fs::create_directories(m.save_prompts_dir, ec);
+    if (ec) FailOption("save_prompts_dir", m.save_prompts_dir, ec.message());
+  }
+  const auto& c = net->config();
+  ModelEvalResult result;
+  const ReconstructFn reconstruct = [&](std::vector<image::Image> images,
+                                        const SceneContext& context) {
+    net->clear_prompts();  // every scene starts from the network as it is
+    if (!m.load_prompts_dir.empty()) {
+      const std::string path =
+          (fs::path(m.load_prompts_dir) / PromptFileName(context.scene)).string();
+      net->set_prompts(model::LoadPrompts(path, c.enc_depth, c.enc_embed_dim));
+    }
+    const recon::ReconstructResult r =
+        recon::Reconstruct(&net, {{}, std::move(images), {}}, recon, hooks);
+    net->clear_prompts();
+    if (r.tuning) {
+      result.tuning.push_back({context.scene, r.tuning->num_triplets, r.tuning->consistency_before,
+                               r.tuning->consistency_after, r.seconds.ttt});
+      if (!m.save_prompts_dir.empty()) {
+        model::SavePrompts((fs::path(m.save_prompts_dir) / PromptFileName(context.scene)).string(),
+                           r.tuning->prompts);
+      }
+    }
+    return r.scene;
+  };
+  result.summary = RunEvaluation(options, reconstruct, progress);
+  if (result.tuning.empty()) return result;
+  std::ostringstream csv;
+  csv << "scene,triplets,consistency_before,consistency_after,seconds\n";
+  for (const SceneTuning& t : result.tuning) {
+    csv << t.scene << ',' << t.triplets << ',' << t.consistency_before << ',' << t.consistency_after
+        << ',' << t.seconds << '\n';
+    result.mean_consistency_before += t.consistency_before;
+    result.mean_consistency_after += t.consistency_after;
+  }
+  result.mean_consistency_before /= static_cast<double>(result.tuning.size());
+  result.mean_consistency_after /= static_cast<double>(result.tuning.size());
+  if (!options.out_dir.empty()) {
+    const fs::path dir = fs::path(options.out_dir) / DatasetName(options.dataset);
+    fs::create_directories(dir);
+    WriteFileAtomic((dir / "ttt.csv").string(), csv.str());
+  }
+  return result;
+}
+
+}  // namespace test3r::eval

@@ -1,0 +1,50 @@
+#pragma once
+
+// Evaluating a model: RunEvaluation with every scene reconstructed by recon::Reconstruct at the
+// model's input size; Test3R with fresh prompts per scene (at the paper's per-dataset learning
+// rate unless one was chosen), or prompts saved earlier loaded per scene; the Test3R consistency of
+// every scene is kept and written to <out>/<dataset>/ttt.csv.
+
+#include <string>
+#include <vector>
+
+#include "test3r/eval/runner.h"
+#include "test3r/model/dust3r.h"
+#include "test3r/recon/reconstruct.h"
+
+namespace test3r::eval {
+
+struct ModelEvalOptions {
+  recon::ReconstructOptions recon;  // recon.ttt set: Test3R on every scene
+  bool paper_lr = true;             // with recon.ttt: the paper's learning rate for the dataset
+  std::string load_prompts_dir;     // <scene>.safetensors (PromptFileName) to use without tuning
+  std::string save_prompts_dir;     // with recon.ttt: every scene's tuned prompts go there
+
+  // recon.ttt with the learning rate this dataset gets.
+  ttt::TuneOptions Tuning(DatasetKind dataset) const;
+  // OptionError (load_prompts_dir, save_prompts_dir, ...) for a bad combination or folder.
+  void Validate() const;
+};
+
+struct SceneTuning {
+  std::string scene;
+  int triplets = 0;
+  double consistency_before = 0, consistency_after = 0;
+  double seconds = 0;
+};
+
+struct ModelEvalResult {
+  EvalSummary summary;
+  std::vector<SceneTuning> tuning;  // scenes tuned with Test3R, in order
+  double mean_consistency_before = 0, mean_consistency_after = 0;
+};
+
+// "chess/seq-03" -> "chess_seq-03.safetensors"
+std::string PromptFileName(const std::string& scene);
+
+ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options,
+                              const ModelEvalOptions& model_options,
+                              const SceneProgress& progress = {},
+                              const recon::ReconstructHooks& hooks = {});
+
+}  // namespace test3r::eval

@@ -1,0 +1,185 @@
+#include "test3r/perf/network_bench.h"
+
+#include <torch/torch.h>
+
+#include <chrono>
+#include <iomanip>
+#include <sstream>
+#include <utility>
+
+#include "test3r/model/flops.h"
+#include "test3r/model/prompts.h"
+#include "test3r/model/runtime.h"
+#include "test3r/ttt/tuner.h"
+#include "test3r/util/error.h"
+#include "test3r/util/format.h"
+
+namespace test3r::perf {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void Sync(const c10::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+template <typename F>
+double BestSeconds(int iters, const c10::Device& device, F&& fn) {
+  double best = 1e30;
+  for (int i = 0; i < iters; ++i) {
+    const auto t0 = Clock::now();
+    fn();
+    Sync(device);
+    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  return best;
+}
+
+void CheckIters(int iters) {
+  if (iters < 1) FailOption("iters", iters, "must be >= 1");
+}
+
+}  // namespace
+
+PairStages TimePair(model::Dust3r& net, int64_t H, int64_t W, int iters) {
+  CheckIters(iters);
+  torch::NoGradGuard no_grad;
+  const c10::Device device = model::ModelDevice(net);
+  at::Tensor pair = torch::rand({2, 3, H, W}, torch::TensorOptions().device(device)) * 2 - 1;
+  model::Encoded both = net->encode(pair);  // warm-up, and the tokens for the later stages
+  const model::Encoded e1 = both.Slice(0, 1), e2 = both.Slice(1, 2);
+  model::Decoded d = net->decode(e1, e2);
+  PairStages s;
+  s.encoder = BestSeconds(iters, device, [&] { net->encode(pair); });
+  s.decoder = BestSeconds(iters, device, [&] { d = net->decode(e1, e2); });
+  s.heads = BestSeconds(iters, device, [&] {
+    net->head(1, d.view1, H, W);
+    net->head(2, d.view2, H, W);
+  });
+  return s;
+}
+
+double MeasureMatmulGflops(const c10::Device& device, at::ScalarType dtype) {
+  const int64_t n = 1024;
+  auto opts = torch::TensorOptions().device(device).dtype(dtype);
+  at::Tensor a = torch::randn({n, n}, opts), b = torch::randn({n, n}, opts);
+  torch::mm(a, b);  // warm-up
+  const double s = BestSeconds(5, device, [&] { torch::mm(a, b); });
+  return 2.0 * n * n * n / s / 1e9;
+}
+
+TttStepTimes TimeTttStep(model::Dust3r& net, int64_t H, int64_t W, int64_t prompt_length,
+                         int iters) {
+  CheckIters(iters);
+  const model::ModelConfig& c = net->config();
+  const c10::Device device = model::ModelDevice(net);
+  ttt::FreezeWeights(net);
+  model::Prompts prompts =
+      model::ZeroPrompts(c.enc_depth, c.enc_embed_dim, prompt_length, model::PromptVariant::kDeep);
+  prompts.tokens = prompts.tokens.to(device).set_requires_grad(true);
+  net->set_prompts(prompts);
+  auto opts = torch::TensorOptions().device(device);
+  at::Tensor ref = torch::rand({1, 3, H, W}, opts), s1 = torch::rand({1, 3, H, W}, opts),
+             s2 = torch::rand({1, 3, H, W}, opts);
+  auto timed = [&](auto&& fn) {
+    Sync(device);
+    const auto t0 = Clock::now();
+    auto r = fn();
+    Sync(device);
+    return std::make_pair(r, std::chrono::duration<double>(Clock::now() - t0).count());
+  };
+  auto backward = [&](const at::Tensor& loss) {
+    return timed([&] {
+             loss.backward();
+             return 0;
+           })
+        .second;
+  };
+  auto ours = [&] {
+    TttStages s;
+    auto [enc, te] = timed([&] { return net->encode(torch::cat({ref, s1, s2})); });
+    const model::Encoded eref = enc.Slice(0, 1);
+    auto [dec, td] = timed([&] {
+      return net->decode(model::Encoded::Cat({eref, eref}), enc.Slice(1, 3));
+    });
+    auto [loss, th] = timed([&] {
+      at::Tensor pts = net->head(1, dec.view1, H, W).pts3d;
+      return (pts[0] - pts[1]).abs().mean();
+    });
+    s.encoder = te, s.decoder = td, s.heads = th, s.backward = backward(loss);
+    return s;
+  };
+  auto official = [&] {
+    TttStages s;
+    auto [ea, te1] = timed([&] { return net->encode(torch::cat({ref, s1})); });
+    auto [eb, te2] = timed([&] { return net->encode(torch::cat({ref, s2})); });
+    auto [da, td1] = timed([&] { return net->decode(ea.Slice(0, 1), ea.Slice(1, 2)); });
+    auto [db, td2] = timed([&] { return net->decode(eb.Slice(0, 1), eb.Slice(1, 2)); });
+    auto [loss, th] = timed([&] {
+      at::Tensor x1 = net->head(1, da.view1, H, W).pts3d;
+      net->head(2, da.view2, H, W);
+      at::Tensor x2 = net->head(1, db.view1, H, W).pts3d;
+      net->head(2, db.view2, H, W);
+      return (x1 - x2).abs().mean();
+    });
+    s.encoder = te1 + te2, s.decoder = td1 + td2, s.heads = th, s.backward = backward(loss);
+    return s;
+  };
+  auto best = [&](auto&& fn) {
+    TttStages b;
+    b.encoder = 1e30;
+    for (int i = 0; i < iters; ++i) {
+      prompts.tokens.mutable_grad() = at::Tensor();
+      const TttStages s = fn();
+      if (s.total() < b.total()) b = s;
+    }
+    return b;
+  };
+  ours();  // warm-up
+  TttStepTimes t;
+  t.test3r = best(ours);
+  t.official = best(official);
+  return t;
+}
+
+std::string FormatPairStages(const PairStages& t, const model::ModelConfig& c, int64_t H, int64_t W,
+                             double peak) {
+  std::ostringstream out;
+  out << std::left << std::setw(22) << "stage" << std::right << std::setw(12) << "time"
+      << std::setw(10) << "GFLOP" << std::setw(10) << "GFLOP/s" << std::setw(12) << "of sgemm\n";
+  auto row = [&](const std::string& name, double s, double f) {
+    out << std::left << std::setw(22) << name << std::right << std::setw(12) << FormatSeconds(s)
+        << std::fixed << std::setw(10) << std::setprecision(1) << f / 1e9 << std::setw(10)
+        << f / s / 1e9 << std::setw(10) << std::setprecision(0) << 100.0 * f / s / 1e9 / peak
+        << " %\n";
+  };
+  const double f_enc = 2 * model::EncoderFlops(c, H, W);
+  const double f_dec = model::DecoderFlops(c, H, W);
+  const double f_head = 2 * model::HeadFlops(c, H, W);
+  row("encoder (2 images)", t.encoder, f_enc);
+  row("decoder (both)", t.decoder, f_dec);
+  row("heads (both)", t.heads, f_head);
+  row("pair total", t.total(), f_enc + f_dec + f_head);
+  return out.str();
+}
+
+std::string FormatTttStep(const TttStepTimes& t) {
+  std::ostringstream out;
+  out << std::left << std::setw(26) << "schedule" << std::right;
+  for (const char* c : {"encoder", "decoder", "heads", "backward", "step"})
+    out << std::setw(11) << c;
+  out << std::setw(11) << "steps/s\n";
+  auto row = [&](const std::string& name, const TttStages& s) {
+    out << std::left << std::setw(26) << name << std::right;
+    for (double v : {s.encoder, s.decoder, s.heads, s.backward, s.total()})
+      out << std::setw(11) << FormatSeconds(v);
+    out << std::setw(10) << std::setprecision(3) << 1.0 / s.total() << "\n";
+  };
+  row("test3r (ref once, head 1)", t.test3r);
+  row("naive (official code)", t.official);
+  out << "speed-up: " << std::setprecision(2) << t.official.total() / t.test3r.total() << "x\n";
+  return out.str();
+}
+
+}  // namespace test3r::perf

@@ -1,0 +1,49 @@
+#pragma once
+
+// Timings of the network for `test3r bench`: one inference pair stage by stage, the machine's
+// matrix-multiply rate as the yardstick, and one Test3R step with test3r's schedule against the
+// official code's. Best of `iters` runs each (a warm-up run first).
+
+#include <c10/core/Device.h>
+#include <c10/core/ScalarType.h>
+
+#include <cstdint>
+#include <string>
+
+#include "test3r/model/dust3r.h"
+
+namespace test3r::perf {
+
+struct PairStages {
+  double encoder = 0, decoder = 0, heads = 0;  // seconds (encoder: both images, one batch)
+  double total() const { return encoder + decoder + heads; }
+};
+
+// One pair of random H x W images through encode, decode and both heads, without autograd.
+PairStages TimePair(model::Dust3r& net, int64_t height, int64_t width, int iters);
+
+// GFLOP/s of a 1024^3 matrix product in `dtype` on `device`.
+double MeasureMatmulGflops(const c10::Device& device, at::ScalarType dtype);
+
+struct TttStages {
+  double encoder = 0, decoder = 0, heads = 0, backward = 0;
+  double total() const { return encoder + decoder + heads + backward; }
+};
+
+struct TttStepTimes {
+  TttStages test3r;    // ref encoded once, both pairs decoded as one batch, head 1 only
+  TttStages official;  // model(ref, src1) and model(ref, src2): ref encoded twice, both heads
+};
+
+// One Test3R step (forward + backward to deep prompts of `prompt_length` tokens) on random
+// H x W images. The network's weights are frozen; its prompts are replaced.
+TttStepTimes TimeTttStep(model::Dust3r& net, int64_t height, int64_t width, int64_t prompt_length,
+                         int iters);
+
+// The tables `test3r bench` prints: stage times, GFLOP and GFLOP/s against `matmul_gflops`; the
+// two Test3R schedules with the speed-up.
+std::string FormatPairStages(const PairStages& t, const model::ModelConfig& config, int64_t height,
+                             int64_t width, double matmul_gflops);
+std::string FormatTttStep(const TttStepTimes& t);
+
+}  // namespace test3r::perf
