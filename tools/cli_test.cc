@@ -2,12 +2,12 @@
 // a non-zero exit, and no half-written output.
 
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <torch/torch.h>
 
 #include <filesystem>
 #include <fstream>
 
+#include "cli_testing.h"
 #include "test3r/io/npy.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/model/weights.h"
@@ -18,33 +18,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int rc = 0;
-  std::string out, err;
-};
-
-Result RunCli(const std::string& args) {
-  const std::string dir = test3r::testing::MakeTempDir("t3cli");
-  const std::string out = dir + "/out", err = dir + "/err";
-  const std::string cmd = std::string(TEST3R_CLI_PATH) + " " + args + " >" + out + " 2>" + err;
-  const int status = std::system(cmd.c_str());
-  Result r;
-  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = test3r::ReadFile(out);
-  r.err = test3r::ReadFile(err);
-  fs::remove_all(dir);
-  return r;
-}
-
-std::string SmallConfig() {
-  return std::string(std::getenv("TEST3R_SOURCE_DIR")) + "/configs/small_random.json";
-}
-
-void ExpectOneLineError(const Result& r, const std::string& fragment) {
-  EXPECT_NE(r.rc, 0);
-  EXPECT_NE(r.err.find(fragment), std::string::npos) << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-}
+using namespace test3r::cli::testing;  // NOLINT
 
 class CliWeights : public ::testing::Test {
  protected:
@@ -60,7 +34,7 @@ class CliWeights : public ::testing::Test {
 };
 
 TEST_F(CliWeights, InspectPrintsTheArchitecture) {
-  Result r = RunCli("inspect --weights " + dir_);
+  CliResult r = RunCli("inspect --weights " + dir_);
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("encoder ViT 192d x 4"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("(24576)"), std::string::npos) << r.out;
@@ -143,8 +117,8 @@ class CliInfer : public ::testing::Test {
 };
 
 TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
-  Result r = RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --out " + dir_ +
-                    "/out --threads 2");
+  CliResult r = RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --out " + dir_ +
+                       "/out --threads 2");
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("encoder"), std::string::npos);
   at::Tensor pts = test3r::io::LoadNpy(dir_ + "/out/pts3d_2.npy");
@@ -154,8 +128,8 @@ TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
   EXPECT_GE(conf.min().item<float>(), 1.0f);
   EXPECT_TRUE(fs::exists(dir_ + "/out/preview.ply"));
 
-  Result small = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
-                        " --size 224 --out " + dir_ + "/o224");
+  CliResult small = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                           " --size 224 --out " + dir_ + "/o224");
   ASSERT_EQ(small.rc, 0) << small.err;
   EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/o224/pts3d_1.npy").sizes(),
             (std::vector<int64_t>{224, 224, 3}));
@@ -183,13 +157,60 @@ TEST_F(CliInfer, BadInputsFailCleanly) {
   EXPECT_FALSE(fs::exists(out + "/pts3d_1.npy"));
 }
 
+// The network input follows the model: its own size by default (128x96 for a 128 model), any
+// multiple of its patch size as the long side, 224 as upstream's square crop.
+TEST_F(CliInfer, TheModelDecidesTheInputSize) {
+  const std::string small = " --random-init " + SourceFile("configs/test3r_small.json") + " ";
+  CliResult r = RunCli("infer" + small + Images() + " --threads 2 --out " + dir_ + "/native");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/native/pts3d_1.npy").sizes(),
+            (std::vector<int64_t>{96, 128, 3}));
+  r = RunCli("infer" + small + Images() + " --size 128 --threads 2 --out " + dir_ + "/s128");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  r = RunCli("infer" + small + Images() + " --size 160 --threads 2 --out " + dir_ + "/s160");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/s160/pts3d_1.npy").sizes(),
+            (std::vector<int64_t>{112, 160, 3}));
+  ExpectOneLineError(RunCli("infer" + small + Images() + " --size 48 --out " + dir_ + "/s48"),
+                     "--size 48: expected 224 (square crop) or a long side that is a multiple of "
+                     "the model's patch size 16 from 64 to 2048");
+  ExpectOneLineError(RunCli("reconstruct" + small + Images() + " --size 100 --out " + dir_ + "/r"),
+                     "--size 100");
+  EXPECT_FALSE(fs::exists(dir_ + "/s48"));
+  EXPECT_FALSE(fs::exists(dir_ + "/r"));
+}
+
+// Library errors name the option in library terms; every command reports its own flag.
+TEST_F(CliInfer, OptionErrorsNameTheFlagTheUserTyped) {
+  const std::string model = " --random-init " + SmallConfig() + " ";
+  ExpectOneLineError(RunCli("tune" + model + Images() + " --lr 0 --out " + dir_ + "/p.safetensors"),
+                     "--lr 0: must be > 0");
+  ExpectOneLineError(
+      RunCli("reconstruct" + model + Images() + " --ttt --ttt-lr 0 --out " + dir_ + "/r1"),
+      "--ttt-lr 0: must be > 0");
+  ExpectOneLineError(
+      RunCli("reconstruct" + model + Images() + " --ttt --ttt-epochs 0 --out " + dir_ + "/r2"),
+      "--ttt-epochs 0: must be >= 1");
+  ExpectOneLineError(RunCli("reconstruct" + model + Images() + " --niter=-1 --out " + dir_ + "/r3"),
+                     "--niter -1: must be >= 0");
+  ExpectOneLineError(
+      RunCli("reconstruct" + model + Images() + " --batch-size 0 --out " + dir_ + "/r4"),
+      "--batch-size 0: must be >= 1");
+  ExpectOneLineError(
+      RunCli("reconstruct" + model + Images() + " --scene-graph oneref-9 --out " + dir_ + "/r5"),
+      "--scene-graph oneref-9");
+  ExpectOneLineError(RunCli("bench" + model + "--iters 0"), "--iters 0: must be >= 1");
+  for (const char* out : {"/p.safetensors", "/r1", "/r2", "/r3", "/r4", "/r5"})
+    EXPECT_FALSE(fs::exists(dir_ + out)) << out;
+}
+
 TEST_F(CliInfer, Bf16RunsCloseToFp32) {
   ASSERT_EQ(RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --size 224 --out " +
                    dir_ + "/f32")
                 .rc,
             0);
-  Result r = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
-                    " --size 224 --dtype bf16 --out " + dir_ + "/bf16");
+  CliResult r = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                       " --size 224 --dtype bf16 --out " + dir_ + "/bf16");
   ASSERT_EQ(r.rc, 0) << r.err;
   at::Tensor a = test3r::io::LoadNpy(dir_ + "/f32/pts3d_1.npy");
   at::Tensor b = test3r::io::LoadNpy(dir_ + "/bf16/pts3d_1.npy");
@@ -202,15 +223,15 @@ namespace {
 
 TEST_F(CliInfer, TuneWritesPromptsThatInferLoads) {
   const std::string prompts = dir_ + "/prompts.safetensors";
-  Result r = RunCli("tune --random-init " + SmallConfig() + " " + Images() +
-                    " --size 224 --prompt-length 4 --lr 1e-3 --max-triplets 4 --out " + prompts);
+  CliResult r = RunCli("tune --random-init " + SmallConfig() + " " + Images() +
+                       " --size 224 --prompt-length 4 --lr 1e-3 --max-triplets 4 --out " + prompts);
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("consistency |X1 - X2|"), std::string::npos) << r.out;
   auto file = test3r::io::LoadSafetensors(prompts);
   EXPECT_EQ(file.at("prompts").sizes(), (std::vector<int64_t>{4, 4, 192}));
   EXPECT_EQ(file.metadata.at("variant"), "deep");
-  Result infer = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
-                        " --size 224 --load-prompts " + prompts + " --out " + dir_ + "/tuned");
+  CliResult infer = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+                           " --size 224 --load-prompts " + prompts + " --out " + dir_ + "/tuned");
   ASSERT_EQ(infer.rc, 0) << infer.err;
   ExpectOneLineError(RunCli("tune --random-init " + SmallConfig() + " " + Images() +
                             " --prompt-order sideways --out " + dir_ + "/x.safetensors"),

@@ -1,9 +1,13 @@
+// test3r inspect: a checkpoint's architecture, parameter counts and dtype.
+
 #include <iomanip>
 #include <iostream>
+#include <sstream>
 
 #include "commands.h"
-#include "common.h"
+#include "runtime_flags.h"
 #include "test3r/model/weights.h"
+#include "test3r/ttt/tuner.h"
 
 namespace test3r::cli {
 
@@ -31,7 +35,7 @@ void RunInspect(const InspectArgs& a) {
     std::cout << "weights:      " << ck.weights_path << "\n";
     net = model::BuildModel(ck);
   } else {
-    net = MakeModel(a.source);
+    net = MakeModel(a.source, model::RuntimeOptions());
     config = net->config();
   }
   const model::ParameterCounts c = model::CountParameters(*net);

@@ -5,7 +5,7 @@
 #include <iostream>
 
 #include "commands.h"
-#include "common.h"
+#include "output.h"
 #include "test3r/synth/synth.h"
 #include "test3r/util/error.h"
 

@@ -3,7 +3,8 @@
 #include <iostream>
 
 #include "commands.h"
-#include "common.h"
+#include "output.h"
+#include "runtime_flags.h"
 #include "test3r/model/weights.h"
 #include "test3r/train/trainer.h"
 #include "test3r/util/error.h"
@@ -32,7 +33,9 @@ void RunTrain(TrainArgs& a) {
   model::Dust3r net = a.init.empty()
                           ? model::RandomModel(model::ReadConfigFile(a.config), a.init_seed)
                           : model::LoadModel(a.init);
-  data.size = a.size > 0 ? a.size : net->config().img_size[1];
+  const model::InputSize input = net->config().Input(a.size);
+  data.size = input.size;
+  data.patch_size = input.patch_size;
   std::cout << "loading " << a.dataset << " scenes from " << a.data << " at size " << data.size
             << "...\n";
   const train::PairSampler sampler(eval::ParseDatasetKind(a.dataset), data);
@@ -78,8 +81,7 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--init-seed", args->init_seed, "seed of the fresh model's initialisation")
       ->capture_default_str();
   cmd->add_option("--out", o.out_dir, "output directory (weights, loss.csv, loss.png)")->required();
-  cmd->add_option("--size", args->size, "network input size (0: the model's img_size width)")
-      ->capture_default_str();
+  AddSizeFlag(*cmd, &args->size);
   cmd->add_option("--steps", o.steps, "optimiser steps")->capture_default_str();
   cmd->add_option("--batch", o.batch, "pairs per step")->capture_default_str();
   cmd->add_option("--lr", o.lr, "peak learning rate")->capture_default_str();

@@ -4,27 +4,26 @@
 
 namespace test3r::cli {
 
-// Each adds one subcommand whose callback does the work.
+// One subcommand each, defined in cmd_<name>.cc; its callback does the work.
 void RegisterInspect(CLI::App& app);
 void RegisterInfer(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterSampleImages(CLI::App& app);
 void RegisterTune(CLI::App& app);
-void RegisterReconstruction(CLI::App& app);  // reconstruct, align, bench-scene
-void RegisterEvaluation(CLI::App& app);      // synth, metrics, eval
+void RegisterReconstruct(CLI::App& app);
+void RegisterAlign(CLI::App& app);
+void RegisterBenchScene(CLI::App& app);
+void RegisterSynth(CLI::App& app);
+void RegisterMetrics(CLI::App& app);
+void RegisterEval(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 
 inline void RegisterCommands(CLI::App& app) {
-  RegisterInspect(app);
-  RegisterInfer(app);
-  RegisterBench(app);
-  RegisterSampleImages(app);
-  RegisterTune(app);
-  RegisterReconstruction(app);
-  RegisterEvaluation(app);
-  RegisterTrain(app);
-  RegisterDemo(app);
+  for (auto* add : {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages,
+                    RegisterTune, RegisterReconstruct, RegisterAlign, RegisterBenchScene,
+                    RegisterSynth, RegisterMetrics, RegisterEval, RegisterTrain, RegisterDemo})
+    add(app);
 }
 
 }  // namespace test3r::cli

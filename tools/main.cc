@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "commands.h"
+#include "runtime_flags.h"
 #include "test3r/util/error.h"
 #include "test3r/util/threads.h"
 
@@ -21,6 +22,9 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const test3r::OptionError& e) {
+    std::cerr << "test3r: error: " << e.Message(test3r::cli::FlagFor(app, e.option())) << "\n";
+    return 1;
   } catch (const test3r::Error& e) {
     std::cerr << "test3r: error: " << e.what() << "\n";
     return 1;

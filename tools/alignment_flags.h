@@ -1,0 +1,24 @@
+#pragma once
+
+// The alignment and export flag group of reconstruct, align and eval.
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "test3r/exporter/exporter.h"
+#include "test3r/recon/reconstruct.h"
+
+namespace test3r::cli {
+
+struct AlignmentFlags {
+  std::string poses;  // --poses cameras.json
+  exporter::ExportOptions exports;
+  // Applies --poses (read into options->known_cameras).
+  void Resolve(recon::ReconstructOptions* options) const;
+};
+
+// --niter --schedule --lr --min-conf-thr --focal [--poses --clean-depth --mask-sky --cam-size
+// --colmap-points]; `exports` null: only the optimiser's flags (eval).
+void AddAlignmentFlags(CLI::App& cmd, recon::ReconstructOptions* options, AlignmentFlags* exports);
+
+}  // namespace test3r::cli

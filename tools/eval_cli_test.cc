@@ -1,0 +1,131 @@
+// The synth / metrics / eval subcommands through the real binary.
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "cli_testing.h"
+#include "test3r/io/json.h"
+#include "test3r/io/ply.h"
+#include "test3r/io/safetensors.h"
+#include "test3r/util/fs.h"
+#include "test3r/util/testing.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::eval {
+namespace {
+
+using namespace test3r::cli::testing;  // NOLINT
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = test3r::testing::MakeTempDir("eval_cli"); }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string dir_;
+};
+
+io::PointCloud Cloud(const at::Tensor& t) {
+  const at::Tensor c = t.to(torch::kFloat32).contiguous();
+  io::PointCloud cloud;
+  cloud.xyz.assign(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+  return cloud;
+}
+
+TEST_F(CliTest, MetricsReproducesTheFixtureThroughPlyFiles) {
+  TEST3R_REQUIRE_CLI();
+  TEST3R_REQUIRE_FIXTURES();
+  const io::TensorFile f =
+      io::LoadSafetensors(test3r::testing::FixturesDir() + "/metrics/metrics.safetensors");
+  for (const std::string prefix : {"", "perturbed."}) {
+    const std::string pred = prefix.empty() ? "input.pred_pts" : "perturbed.input_pred_pts";
+    io::WritePly(dir_ + "/pred.ply", Cloud(f.at(pred)));
+    io::WritePly(dir_ + "/gt.ply", Cloud(f.at("input.gt_pts")));
+    const CliResult r = RunCli("metrics --pred " + dir_ + "/pred.ply --gt " + dir_ +
+                               "/gt.ply --icp-threshold 0.1 --json " + dir_ + "/m.json");
+    ASSERT_EQ(r.rc, 0) << r.err;
+    EXPECT_NE(r.out.find("acc_med"), std::string::npos) << r.out;
+    const nlohmann::json j = io::ReadJsonFile(dir_ + "/m.json");
+    for (const char* key :
+         {"acc", "acc_med", "comp", "comp_med", "nc1", "nc1_med", "nc2", "nc2_med"}) {
+      const double want = f.at(prefix + "out." + key).item<double>();
+      const double got = j.at(key).get<double>();
+      EXPECT_LE(std::abs(got - want), 1e-4 * std::abs(want)) << prefix << key;
+    }
+    const double nc =
+        0.5 * (f.at(prefix + "out.nc1").item<double>() + f.at(prefix + "out.nc2").item<double>());
+    EXPECT_NEAR(j.at("nc").get<double>(), nc, 1e-4 * nc);
+    EXPECT_TRUE(j.contains("nc_med"));
+  }
+}
+
+TEST_F(CliTest, MetricsErrorsAreOneLine) {
+  TEST3R_REQUIRE_CLI();
+  WriteFileAtomic(dir_ + "/bad.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n");
+  const CliResult r = RunCli("metrics --pred " + dir_ + "/bad.ply --gt " + dir_ + "/bad.ply");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("bad.ply"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+// Two tiny scenes, one of them broken: it is reported and the other is evaluated.
+TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
+  TEST3R_REQUIRE_CLI();
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  const std::string data = dir_ + "/data";
+  CliResult r = RunCli("synth --out " + data +
+                       " --scenes 2 --views 3 --seed 4 --width 64 --height 48 --style contrast "
+                       "--focal-range 0.8,1.0");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_TRUE(fs::exists(data + "/scene_001/seq-01/frame-000002.color.png"));
+  fs::remove(data + "/scene_000/seq-01/frame-000001.pose.txt");
+  r = RunCli("eval --dataset synthetic --root " + data + " --random-init " + source +
+             "/configs/small_random.json --size 128 --niter 5 --focal 110 --threads 2 --out " +
+             dir_ + "/out --method tiny");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("Synthetic (1/2 scenes)"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("scene_000/seq-01 failed: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("frame-000001.pose.txt"), std::string::npos) << r.err;
+  EXPECT_NE(r.out.find("failed: scene_000/seq-01"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tiny "), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/results.csv"));
+  EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/scenes/scene_001_seq-01.json"));
+
+  r = RunCli("eval --dataset nope --root " + data + " --random-init " + source +
+             "/configs/small_random.json --out " + dir_ + "/out");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("unknown dataset 'nope'"), std::string::npos) << r.err;
+}
+
+TEST_F(CliTest, EvalWithTestTimeTrainingSavesAndReloadsPrompts) {
+  TEST3R_REQUIRE_CLI();
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  const std::string data = dir_ + "/data";
+  CliResult r = Cli(
+      dir_, "synth --out " + data + " --scenes 1 --views 3 --seed 5 --width 64 " + "--height 48");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  const std::string base = "eval --dataset synthetic --root " + data + " --random-init " + source +
+                           "/configs/small_random.json --size 64 --niter 5 --threads 2 ";
+  r = RunCli(base + "--ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 6 " +
+             "--save-prompts " + dir_ + "/prompts --out " + dir_ + "/ttt");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("Test3R consistency |X1 - X2| over the triplets, mean of 1 scenes"),
+            std::string::npos)
+      << r.out;
+  EXPECT_TRUE(fs::exists(dir_ + "/ttt/synthetic/ttt.csv"));
+  ASSERT_TRUE(fs::exists(dir_ + "/prompts/scene_000_seq-01.safetensors"));
+  r = RunCli(base + "--load-prompts " + dir_ + "/prompts --out " + dir_ + "/loaded");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("Synthetic (1/1 scenes)"), std::string::npos) << r.out;
+  r = RunCli(base + "--load-prompts " + dir_ + "/nowhere --out " + dir_ + "/bad");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("--load-prompts " + dir_ + "/nowhere: not a directory"), std::string::npos)
+      << r.err;
+}
+
+}  // namespace
+}  // namespace test3r::eval

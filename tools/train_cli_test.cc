@@ -1,0 +1,70 @@
+// train and demo through the real binary.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "cli_testing.h"
+#include "test3r/util/fs.h"
+#include "test3r/util/testing.h"
+
+namespace fs = std::filesystem;
+
+namespace test3r::train {
+namespace {
+
+using namespace test3r::cli::testing;  // NOLINT
+
+CliResult Cli(const std::string& args) { return RunCli(args + " --threads 2"); }
+
+constexpr const char* kTinyConfig = R"({
+  "output_mode": "pts3d", "head_type": "linear",
+  "depth_mode": ["exp", -Infinity, Infinity], "conf_mode": ["exp", 1, Infinity],
+  "enc_embed_dim": 64, "enc_depth": 2, "enc_num_heads": 2,
+  "dec_embed_dim": 48, "dec_depth": 2, "dec_num_heads": 2, "mlp_ratio": 4,
+  "img_size": [48, 64], "patch_size": 16, "pos_embed": "RoPE100", "landscape_only": false
+})";
+
+TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
+  TEST3R_REQUIRE_CLI();
+  const std::string dir = testing::MakeTempDir("train_cli");
+  WriteFileAtomic(dir + "/tiny.json", kTinyConfig);
+  CliResult r = Cli("synth --out " + dir + "/data --scenes 2 --views 3 --width 64 --height 48");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  r = Cli("train --data " + dir + "/data --config " + dir + "/tiny.json --out " + dir +
+          "/model --steps 4 --batch 2 --warmup 1 --save-every 2");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("2 scenes, 6 views, 64x48"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("trained steps 1..4"), std::string::npos) << r.out;
+  for (const char* f : {"model.safetensors", "config.json", "loss.csv", "loss.png"})
+    EXPECT_TRUE(fs::exists(dir + "/model/" + f)) << f;
+
+  // The demo renders its held-out scene at the model's input size, reconstructs it twice, scores
+  // both and writes both reconstructions.
+  r = Cli("demo --weights " + dir + "/model --out " + dir + "/demo --views 3 " +
+          "--ttt-epochs 1 --prompt-length 4 --max-triplets 6");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("scene: 3 views 64x48"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Acc"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("DUSt3R + Test3R "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("DUSt3R + Test3R-S"), std::string::npos) << r.out;
+  for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
+                        "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb"})
+    EXPECT_TRUE(fs::exists(dir + "/demo/" + f)) << f;
+
+  // Bad input: one line naming the problem, nothing written.
+  r = Cli("train --data " + dir + "/missing --config " + dir + "/tiny.json --out " + dir + "/bad");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find(dir + "/missing"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/bad/model.safetensors"));
+  r = Cli("train --data " + dir + "/data --out " + dir + "/bad");
+  EXPECT_NE(r.err.find("exactly one of --config and --init"), std::string::npos) << r.err;
+  r = Cli("demo --weights " + dir + "/nothing --out " + dir + "/demo2");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find(dir + "/nothing"), std::string::npos) << r.err;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace test3r::train
