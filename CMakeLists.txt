@@ -38,65 +38,67 @@ find_package(Torch REQUIRED)
 set(CMAKE_CXX_FLAGS "${CMAKE_CXX_FLAGS} ${TORCH_CXX_FLAGS}")
 
 # ---- core: LibTorch + header-only ----
+# Each module's DEPS are the modules its library code includes (docs/design.md lists the same,
+# and the module_dependencies test checks the includes against that list).
 test3r_module(util   DEPS torch nlohmann_json::nlohmann_json PCH)
 test3r_module(io     DEPS test3r_util)
 test3r_module(model  DEPS test3r_io)
-test3r_module(align  DEPS test3r_io)
+test3r_module(align  DEPS test3r_util TEST_DEPS test3r_io)
 test3r_module(ttt    DEPS test3r_model)
 
 if(NOT TEST3R_CORE_ONLY)
   find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
   find_package(CLI11 REQUIRED)
-  find_package(spdlog REQUIRED)
-  test3r_module(image DEPS test3r_io ${OpenCV_LIBS})
-  test3r_module(pose  DEPS test3r_align ${OpenCV_LIBS})
+  find_package(Open3D REQUIRED)
+  find_package(TinyGLTF REQUIRED)
+  test3r_module(image    DEPS test3r_util ${OpenCV_LIBS} TEST_DEPS test3r_io)
+  test3r_module(pose     DEPS test3r_align ${OpenCV_LIBS} TEST_DEPS test3r_io)
   if(TARGET test3r_ttt_tests)  # the TTT behaviour test reads the sample photos
     target_link_libraries(test3r_ttt_tests PRIVATE test3r_image)
     target_compile_definitions(test3r_ttt_tests PRIVATE TEST3R_HAVE_IMAGE_IO=1)
   endif()
-  find_package(Open3D REQUIRED)
-  find_package(TinyGLTF REQUIRED)
-  test3r_module(recon  DEPS test3r_model test3r_ttt test3r_pose test3r_image)
-  test3r_module(export DEPS test3r_recon TinyGLTF::TinyGLTF)
-  test3r_module(synth  DEPS test3r_io ${OpenCV_LIBS})
-  test3r_module(eval   DEPS test3r_recon test3r_synth Open3D::Open3D)
-  test3r_module(train  DEPS test3r_eval)
+  test3r_module(recon    DEPS test3r_model test3r_ttt test3r_pose test3r_image)
+  test3r_module(exporter DEPS test3r_align test3r_image test3r_io TinyGLTF::TinyGLTF)
+  test3r_module(synth    DEPS test3r_util ${OpenCV_LIBS})
+  test3r_module(eval     DEPS test3r_recon Open3D::Open3D TEST_DEPS test3r_synth)
+  test3r_module(train    DEPS test3r_eval TEST_DEPS test3r_synth)
+  test3r_module(demo     DEPS test3r_eval test3r_exporter test3r_synth)
+  test3r_module(perf     DEPS test3r_recon)
 endif()
 
-# ---- the CLI ----
+# ---- the CLI: tools/ parses flags and calls the libraries ----
 if(NOT TEST3R_CORE_ONLY)
   file(GLOB TEST3R_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.cc)
-  list(FILTER TEST3R_TOOL_SOURCES EXCLUDE REGEX "_test\\.cc$")
+  list(FILTER TEST3R_TOOL_SOURCES EXCLUDE REGEX "_test(ing)?\\.cc$")
   add_executable(test3r_cli ${TEST3R_TOOL_SOURCES})
   set_target_properties(test3r_cli PROPERTIES OUTPUT_NAME test3r)
-  set(TEST3R_CLI_LIBS test3r_model test3r_image)
-  foreach(lib test3r_ttt test3r_recon test3r_export test3r_synth test3r_eval test3r_train test3r_pose)
-    if(TARGET ${lib})
-      list(APPEND TEST3R_CLI_LIBS ${lib})
-    endif()
-  endforeach()
-  target_link_libraries(test3r_cli PRIVATE ${TEST3R_CLI_LIBS} CLI11::CLI11 spdlog::spdlog)
+  target_link_libraries(test3r_cli PRIVATE test3r_demo test3r_perf test3r_train test3r_exporter
+                        CLI11::CLI11)
   target_compile_options(test3r_cli PRIVATE ${TEST3R_WARNINGS})
   target_compile_definitions(test3r_cli PRIVATE
     TEST3R_DEFAULT_MODEL_DIR="${PROJECT_SOURCE_DIR}/models/test3r_small")
   target_precompile_headers(test3r_cli REUSE_FROM test3r_util)
   if(TEST3R_BUILD_TESTS)
-    add_executable(test3r_cli_tests tools/cli_test.cc)
-    target_link_libraries(test3r_cli_tests PRIVATE ${TEST3R_CLI_LIBS} GTest::gtest GTest::gtest_main)
+    # End-to-end suites that drive the real binary (tools/*_test.cc, helpers in cli_testing.cc);
+    # they write their inputs with the libraries they link.
+    file(GLOB TEST3R_CLI_TEST_SOURCES CONFIGURE_DEPENDS tools/*_test.cc tools/*_testing.cc)
+    add_executable(test3r_cli_tests ${TEST3R_CLI_TEST_SOURCES})
+    target_link_libraries(test3r_cli_tests PRIVATE test3r_model test3r_image GTest::gtest
+                          GTest::gtest_main)
     target_compile_definitions(test3r_cli_tests PRIVATE TEST3R_CLI_PATH="$<TARGET_FILE:test3r_cli>")
     target_compile_options(test3r_cli_tests PRIVATE ${TEST3R_WARNINGS})
     target_precompile_headers(test3r_cli_tests REUSE_FROM test3r_util)
     add_dependencies(test3r_cli_tests test3r_cli)
     gtest_discover_tests(test3r_cli_tests DISCOVERY_TIMEOUT 60
                          PROPERTIES ENVIRONMENT "TEST3R_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=PASSIVE")
-    # Module suites that drive the real binary end to end.
-    foreach(suite test3r_export_tests test3r_eval_tests test3r_train_tests)
-      if(TARGET ${suite})
-        target_compile_definitions(${suite} PRIVATE TEST3R_CLI_PATH="$<TARGET_FILE:test3r_cli>")
-        add_dependencies(${suite} test3r_cli)
-      endif()
-    endforeach()
   endif()
+endif()
+
+# docs/design.md's dependency table against the includes of every module's library code.
+if(TEST3R_BUILD_TESTS)
+  add_test(NAME module_dependencies
+           COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -P ${PROJECT_SOURCE_DIR}/cmake/CheckModuleDependencies.cmake)
 endif()
 
 # ---- benchmarks ----
