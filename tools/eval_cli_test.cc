@@ -105,8 +105,8 @@ TEST_F(CliTest, EvalWithTestTimeTrainingSavesAndReloadsPrompts) {
   const char* source = std::getenv("TEST3R_SOURCE_DIR");
   if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
   const std::string data = dir_ + "/data";
-  CliResult r = Cli(
-      dir_, "synth --out " + data + " --scenes 1 --views 3 --seed 5 --width 64 " + "--height 48");
+  CliResult r =
+      RunCli("synth --out " + data + " --scenes 1 --views 3 --seed 5 --width 64 --height 48");
   ASSERT_EQ(r.rc, 0) << r.err;
   const std::string base = "eval --dataset synthetic --root " + data + " --random-init " + source +
                            "/configs/small_random.json --size 64 --niter 5 --threads 2 ";

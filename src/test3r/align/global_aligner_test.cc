@@ -22,9 +22,11 @@ namespace {
 
 using namespace test3r::align::testing;  // NOLINT
 
+// This binary has no OpenCV: views that need PnP get the LibTorch stand-in, chosen explicitly.
 GlobalAlignOptions RunOptions(const std::string& schedule) {
   GlobalAlignOptions opt;
   opt.schedule = schedule;
+  opt.pnp = RegistrationPnpSolver();
   return opt;
 }
 
@@ -149,9 +151,7 @@ TEST_F(GaFixture, OptimisationFromSavedInitMatchesUpstream) {
 // poses the tree sets are upstream's; the one view the tree leaves unposed (0) goes through the
 // LibTorch stand-in instead of PnP, so it is only checked loosely here (exactly in the pose tests).
 TEST_F(GaFixture, SpanningTreeWithoutOpenCv) {
-  GlobalAlignOptions opt = RunOptions("cosine");
-  opt.pnp = RegistrationPnpSolver();
-  GlobalAligner ga(GaInputs(f()), opt);
+  GlobalAligner ga(GaInputs(f()), RunOptions("cosine"));
   const MstResult mst = ga.InitMst();
   const at::Tensor ref_edges = f().at("cosine.mst.edges").to(at::kLong);
   ASSERT_EQ(mst.edges.size(), 3u);
@@ -252,6 +252,7 @@ TEST(GlobalAlignerSizes, MixedImageSizes) {
   }
   GlobalAlignOptions opt;
   opt.niter = 50;
+  opt.pnp = RegistrationPnpSolver();
   const Scene scene = GlobalAlign(pairs, opt);
   ASSERT_EQ(scene.depthmaps.size(), 3u);
   for (int k = 0; k < 3; ++k) {
