@@ -61,6 +61,7 @@ if(NOT TEST3R_CORE_ONLY)
   test3r_module(synth  DEPS test3r_io ${OpenCV_LIBS})
   test3r_module(eval   DEPS test3r_recon test3r_synth Open3D::Open3D)
   test3r_module(train  DEPS test3r_eval)
+  include(cmake/Viewer.cmake)  # test3r_viewer: the browser page, with three.js embedded
 endif()
 
 # ---- the CLI ----

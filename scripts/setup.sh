@@ -11,6 +11,7 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libtinygltf-dev libstb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libzip-dev zlib1g-dev
+  nodejs chromium  # the viewer: three.js through npm, its tests in headless Chromium
 )
 
 missing=()
@@ -22,6 +23,20 @@ if ((${#missing[@]})); then
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+# Debian's nodejs comes without npm (other builds of nodejs bundle it and conflict with the package).
+if ! command -v npm >/dev/null; then
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends npm >/dev/null
+fi
+
+# The viewer's npm packages (three.js, embedded at build time; playwright-core for its tests), again
+# only when viewer/node_modules is missing or does not match the lock file.
+lock_hash=$(sha256sum viewer/package-lock.json | cut -d' ' -f1)
+if [ "$(cat viewer/node_modules/.test3r-lock 2>/dev/null)" != "$lock_hash" ]; then
+  echo "setup: npm ci in viewer/"
+  (cd viewer && npm ci --no-audit --no-fund --loglevel=error)
+  echo "$lock_hash" > viewer/node_modules/.test3r-lock
 fi
 
 build=1
