@@ -63,15 +63,24 @@ function typicalDepth(xyz, axes) {
   return depths[depths.length >> 1];
 }
 
-// What the initial view must show: a sample of the points and every camera's centre.
-function viewSample(xyz, axes) {
+// What the initial view must show: a sample of the points and every camera's centre (at least a
+// box of `size`, e.g. around a lone camera).
+function viewSample(xyz, axes, size) {
   const n = xyz.length / 3;
   const stride = Math.max(1, Math.floor(n / 2000));
   const points = [];
   for (let i = 0; i < n; i += stride) points.push(new THREE.Vector3(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]));
   const cameras = axes.map((a) => a.centre);
   const box = new THREE.Box3().setFromPoints([...points, ...cameras]);
-  if (box.isEmpty()) box.setFromCenterAndSize(new THREE.Vector3(), new THREE.Vector3(1, 1, 1));
+  if (box.isEmpty()) box.setFromCenterAndSize(new THREE.Vector3(), new THREE.Vector3(size, size, size));
+  const extent = box.getSize(new THREE.Vector3());
+  if (Math.max(extent.x, extent.y, extent.z) < 1e-6 * size) box.expandByScalar(size / 2);
+  if (points.length === 0) {  // keep the whole box in view, not just the cameras
+    for (let k = 0; k < 8; ++k) {
+      cameras.push(new THREE.Vector3(k & 1 ? box.max.x : box.min.x, k & 2 ? box.max.y : box.min.y,
+        k & 4 ? box.max.z : box.min.z));
+    }
+  }
   return {points, cameras, box};
 }
 
@@ -181,7 +190,7 @@ class SceneView {
     this.depth = typicalDepth(data.xyz, reference);
     if (data.xyz.length === 0 && data.cameras.length > 1) this.depth = Math.max(1e-6, 2 * cameraSpread(data.cameras));
     this.frustumDepth = 0.1 * this.depth;
-    this.sample = viewSample(data.xyz, this.axes);
+    this.sample = viewSample(data.xyz, this.axes, this.depth);
     this.rigs = [];
     this.drawn = 0;
   }

@@ -191,6 +191,17 @@ test('a page with no point above the threshold loads and says so', async () => {
   await page.close();
 });
 
+test('a reconstruction without points still loads, with its camera', async () => {
+  const {page, problems} = await open('empty.html');
+  await waitReady(page);
+  assert.equal(await points(page), 0);
+  assert.match(await page.textContent('#status'), /has no points/);
+  const [camera] = await page.evaluate(() => window.test3rViewer.projectCameras());
+  assert.ok(camera.centre.inFront && camera.image.inFront);
+  assert.deepEqual(problems, []);
+  await page.close();
+});
+
 test('a page over the cap embeds a uniform subsample and says so', async () => {
   const {page, problems} = await open('subsampled.html');
   await waitReady(page);

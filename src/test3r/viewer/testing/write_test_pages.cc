@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -181,11 +182,19 @@ int main(int argc, char** argv) {
 
     const ViewerScene sample = test3r::viewer::MakeViewerScene(synthetic.scene, synthetic.images,
                                                                RunInfo("DUSt3R", width, height));
+    const auto start = std::chrono::steady_clock::now();
     test3r::viewer::WriteViewerHtml((out / "sample.html").string(), sample, options);
+    std::cout << "sample.html: " << sample.num_points() << " points, written in "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
+              << " s\n";
 
     ViewerScene zero = sample;
     for (float& c : zero.confidence) c = std::min(c, static_cast<float>(kThreshold));
     test3r::viewer::WriteViewerHtml((out / "zero.html").string(), zero, options);
+
+    ViewerScene empty;
+    empty.cameras = {sample.cameras[0]};
+    test3r::viewer::WriteViewerHtml((out / "empty.html").string(), empty, options);
 
     test3r::viewer::ViewerOptions capped = options;
     capped.max_points = 5000;
@@ -230,7 +239,8 @@ int main(int argc, char** argv) {
           test3r::viewer::PointsAbove(shifted, kThreshold),
           test3r::viewer::PointsAbove(sample, kThreshold)}}};
     test3r::WriteFileAtomic((out / "expected.json").string(), expected.dump(2) + "\n");
-    std::cout << "wrote sample.html, zero.html, subsampled.html, comparison.html, expected.json to "
+    std::cout << "wrote sample.html, zero.html, empty.html, subsampled.html, comparison.html and "
+                 "expected.json to "
               << out.string() << "\n";
     return 0;
   } catch (const std::exception& e) {
