@@ -188,7 +188,9 @@ class SceneView {
       {centre: new THREE.Vector3(), forward: new THREE.Vector3(0, 0, 1), up: new THREE.Vector3(0, -1, 0)};
     this.reference = reference;
     this.depth = typicalDepth(data.xyz, reference);
-    if (data.xyz.length === 0 && data.cameras.length > 1) this.depth = Math.max(1e-6, 2 * cameraSpread(data.cameras));
+    if (data.xyz.length === 0 && data.cameras.length > 1) {
+      this.depth = Math.max(1e-6, 2 * cameraSpread(data.cameras));
+    }
     this.frustumDepth = 0.1 * this.depth;
     this.sample = viewSample(data.xyz, this.axes, this.depth);
     this.rigs = [];
@@ -297,7 +299,8 @@ class App {
       for (let i = 0; i < rgb.length; i += 3) rgb.set(GROUND_TRUTH_COLOR, i);
     }
     geometry.setAttribute('color', new THREE.BufferAttribute(rgb, 3, true));
-    this.groundTruthMaterial = new THREE.PointsMaterial({size: pointSize, vertexColors: true, sizeAttenuation: false});
+    this.groundTruthMaterial =
+      new THREE.PointsMaterial({size: pointSize, vertexColors: true, sizeAttenuation: false});
     this.groundTruth = this.views.map((v) => {
       const points = new THREE.Points(geometry, this.groundTruthMaterial);
       points.frustumCulled = false;
@@ -311,7 +314,9 @@ class App {
 
   viewports() {
     const w = this.width / this.views.length;
-    return this.views.map((_, i) => ({x: Math.round(i * w), y: 0, width: Math.round((i + 1) * w) - Math.round(i * w), height: this.height}));
+    return this.views.map((_, i) => ({
+      x: Math.round(i * w), y: 0, width: Math.round((i + 1) * w) - Math.round(i * w), height: this.height,
+    }));
   }
 
   resize() {
@@ -475,7 +480,9 @@ class App {
       this.requestRender();
     });
     $('show-cameras').addEventListener('change', () => {
-      document.querySelectorAll('.image-camera').forEach((box) => this.setImageVisible(Number(box.dataset.index), 'camera', box.checked));
+      for (const box of document.querySelectorAll('.image-camera')) {
+        this.setImageVisible(Number(box.dataset.index), 'camera', box.checked);
+      }
     });
     $('reset-view').addEventListener('click', () => this.resetView());
     if (this.groundTruth) {
@@ -494,7 +501,8 @@ class App {
       const camera = this.views[owner].data.cameras[i];
       const color = '#' + cameraColor(i, this.views[owner].data.cameras.length).getHexString();
       const thumb = camera.thumbnail ?
-        element('img', {class: 'thumb', src: 'data:image/jpeg;base64,' + camera.thumbnail, alt: camera.name, title: 'Look through this camera'}) :
+        element('img', {class: 'thumb', src: 'data:image/jpeg;base64,' + camera.thumbnail, alt: camera.name,
+          title: 'Look through this camera'}) :
         element('div', {class: 'thumb', title: 'Look through this camera'});
       thumb.style.borderColor = color;
       thumb.addEventListener('click', () => this.lookThrough(owner, i));
@@ -519,7 +527,8 @@ class App {
       const m = this.page.metrics;
       const table = element('table', {id: 'metrics-table'},
         element('thead', {}, element('tr', {}, ...m.columns.map((c) => element('th', {}, c)))),
-        element('tbody', {}, ...m.rows.map((row) => element('tr', {}, ...row.map((c) => element('td', {}, formatValue(c)))))));
+        element('tbody', {}, ...m.rows.map((row) =>
+          element('tr', {}, ...row.map((c) => element('td', {}, formatValue(c)))))));
       $('metrics').append(element('h2', {}, 'Metrics'), table);
     }
     const info = $('run-info');
@@ -532,7 +541,8 @@ class App {
         element('table', {class: 'run-table'}, element('tbody', {}, ...rows.map(([k, val]) =>
           element('tr', {}, element('th', {}, k), element('td', {}, val))))));
     });
-    $('footer').textContent = `three.js r${THREE.REVISION}. Drag: orbit, right-drag: pan, wheel: zoom, click a frustum: look through it.`;
+    $('footer').textContent = `three.js r${THREE.REVISION}. ` +
+      'Drag: orbit, right-drag: pan, wheel: zoom, click a frustum: look through it.';
   }
 
   buildLabels() {
@@ -540,7 +550,8 @@ class App {
     if (this.views.length < 2) return;
     const box = $('labels');
     this.views.forEach((v) => {
-      const label = element('div', {class: 'label'}, element('div', {class: 'name'}, v.data.name), element('div', {class: 'count'}, ''));
+      const label = element('div', {class: 'label'},
+        element('div', {class: 'name'}, v.data.name), element('div', {class: 'count'}, ''));
       box.append(label);
       this.labels.push(label);
     });
