@@ -62,6 +62,7 @@ if(NOT TEST3R_CORE_ONLY)
   test3r_module(synth    DEPS test3r_util ${OpenCV_LIBS})
   test3r_module(eval     DEPS test3r_recon Open3D::Open3D TEST_DEPS test3r_synth)
   test3r_module(train    DEPS test3r_eval TEST_DEPS test3r_synth)
+  include(cmake/Viewer.cmake)  # test3r_viewer: the browser page, with three.js embedded
   test3r_module(demo     DEPS test3r_eval test3r_exporter test3r_synth)
   test3r_module(perf     DEPS test3r_recon)
 endif()
