@@ -12,6 +12,7 @@ ttt::TuneOptions TuneFlags::Resolve() const {
   ttt::TuneOptions o = options;
   o.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
   o.order = model::ParsePromptOrder(order);
+  o.loss = ttt::ParseConsistencyLoss(loss);
   return o;
 }
 
@@ -31,6 +32,10 @@ void AddTuneFlags(CLI::App& app, TuneFlags* f, const std::string& prefix) {
   app.add_option("--prompt-order", f->order,
                  "paper, or official (the Test3R repository's insertion order)")
       ->capture_default_str();
+  app.add_option("--ttt-loss", f->loss,
+                 "l1 (the paper's, on raw pointmaps) or scale-invariant (each pointmap over its "
+                 "mean distance first, so shrinking both does not pay)")
+      ->capture_default_str();
   app.add_option("--max-triplets", o.triplets.max_triplets, "cap on (ref, src1, src2) triplets")
       ->capture_default_str();
   app.add_flag("--distinct-sources", o.triplets.distinct_sources,
@@ -41,6 +46,7 @@ void AddTuneFlags(CLI::App& app, TuneFlags* f, const std::string& prefix) {
     MapOption(app, std::string("ttt.") + name, "--" + prefix + name);
   MapOption(app, "ttt.prompt_length", "--prompt-length");
   MapOption(app, "ttt.max_triplets", "--max-triplets");
+  MapOption(app, "ttt.loss", "--ttt-loss");
 }
 
 ttt::TuneProgress TuningProgress(std::optional<ProgressBar>* bar, const std::string& label) {

@@ -15,6 +15,7 @@ struct TuneFlags {
   ttt::TuneOptions options;
   bool shallow = false;
   std::string order = "paper";
+  std::string loss = "l1";
   ttt::TuneOptions Resolve() const;  // with the variant and order parsed
 };
 // prefix goes in front of the names that other commands also use (lr, epochs, accum, seed):

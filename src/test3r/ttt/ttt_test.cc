@@ -193,6 +193,24 @@ TEST(Triplets, AllOrderedTripletsCappedAndSeeded) {
   for (const auto& t : MakeTriplets(3, {165, true, 0})) EXPECT_NE(t.src1, t.src2);
 }
 
+// The scale-invariant variant compares shapes: a pointmap and a shrunk copy of it agree, which the
+// paper's L1 rewards as lower loss the more both shrink.
+TEST(ConsistencyLoss, ScaleInvariantIgnoresAGlobalScale) {
+  const at::Tensor x = torch::rand({6, 8, 3}) + 0.5;
+  EXPECT_NEAR(PointmapConsistency(x, 0.5 * x, ConsistencyLoss::kScaleInvariant).item<double>(), 0,
+              1e-6);
+  EXPECT_GT(PointmapConsistency(x, 0.5 * x, ConsistencyLoss::kL1).item<double>(), 0.1);
+  EXPECT_LT(PointmapConsistency(0.1 * x, 0.05 * x, ConsistencyLoss::kL1).item<double>(),
+            PointmapConsistency(x, 0.5 * x, ConsistencyLoss::kL1).item<double>());
+  const at::Tensor y = x + torch::rand({6, 8, 3});
+  EXPECT_NEAR(PointmapConsistency(x, y, ConsistencyLoss::kScaleInvariant).item<double>(),
+              PointmapConsistency(3 * x, 3 * y, ConsistencyLoss::kScaleInvariant).item<double>(),
+              1e-6);
+  EXPECT_EQ(ParseConsistencyLoss("scale-invariant"), ConsistencyLoss::kScaleInvariant);
+  EXPECT_STREQ(ToString(ParseConsistencyLoss("l1")), "l1");
+  EXPECT_THROW(ParseConsistencyLoss("l2"), OptionError);
+}
+
 #ifdef TEST3R_HAVE_IMAGE_IO
 // Behaviour: on real photos, with the fixture model, TTT lowers the self-supervised loss.
 TEST(TestTimeTraining, LowersTheConsistencyLossOnTheSampleScenes) {

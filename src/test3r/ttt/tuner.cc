@@ -17,8 +17,31 @@ void FreezeWeights(model::Dust3r& model) {
   for (auto& p : model->parameters(true)) p.set_requires_grad(false);
 }
 
+ConsistencyLoss ParseConsistencyLoss(const std::string& name) {
+  if (name == "l1") return ConsistencyLoss::kL1;
+  if (name == "scale-invariant") return ConsistencyLoss::kScaleInvariant;
+  FailOption("ttt.loss", name, "expected l1 or scale-invariant");
+}
+
+const char* ToString(ConsistencyLoss loss) {
+  return loss == ConsistencyLoss::kL1 ? "l1" : "scale-invariant";
+}
+
+namespace {
+// A pointmap [H, W, 3] over its mean distance to the origin (camera 1's centre).
+at::Tensor OverMeanDistance(const at::Tensor& x) {
+  return x / x.norm(2, -1).mean().clamp_min(1e-8);
+}
+}  // namespace
+
+at::Tensor PointmapConsistency(const at::Tensor& x1, const at::Tensor& x2, ConsistencyLoss loss) {
+  if (loss == ConsistencyLoss::kScaleInvariant)
+    return (OverMeanDistance(x1) - OverMeanDistance(x2)).abs().mean();
+  return (x1 - x2).abs().mean();
+}
+
 at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Tensor& src1,
-                       const at::Tensor& src2) {
+                       const at::Tensor& src2, ConsistencyLoss loss) {
   const bool same_size = ref.sizes() == src1.sizes() && ref.sizes() == src2.sizes();
   model::Encoded e_ref, e_src1, e_src2;
   if (same_size) {  // one encoder batch of three: ref is encoded once
@@ -43,7 +66,7 @@ at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Te
     x1 = model->head(1, model->decode(e_ref, e_src1).view1, H, W).pts3d[0];
     x2 = model->head(1, model->decode(e_ref, e_src2).view1, H, W).pts3d[0];
   }
-  return (x1 - x2).abs().mean();
+  return PointmapConsistency(x1, x2, loss);
 }
 
 double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& images,
@@ -94,7 +117,7 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
     optimizer.zero_grad();
     for (size_t k = 0; k < triplets.size(); ++k) {
       const Triplet& t = triplets[k];
-      at::Tensor loss = TripletLoss(model, images[t.ref], images[t.src1], images[t.src2]);
+      at::Tensor loss = TripletLoss(model, images[t.ref], images[t.src1], images[t.src2], o.loss);
       (loss / static_cast<double>(o.accum)).backward();
       const double value = loss.item<double>();
       result.losses.push_back(value);

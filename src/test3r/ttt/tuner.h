@@ -16,6 +16,16 @@
 
 namespace test3r::ttt {
 
+// What the test-time objective compares between the two pointmaps of the reference view.
+enum class ConsistencyLoss {
+  kL1,  // mean |X1 - X2| on the raw pointmaps, as the paper (lowered by shrinking both)
+  // Each pointmap divided by its own mean distance to the origin first, so that shrinking both
+  // predictions does not lower the loss; only their shapes are compared.
+  kScaleInvariant,
+};
+ConsistencyLoss ParseConsistencyLoss(const std::string& name);  // "l1" | "scale-invariant"
+const char* ToString(ConsistencyLoss loss);
+
 struct TuneOptions {
   // Defaults of the paper and of the official evaluation script.
   int64_t prompt_length = 32;
@@ -26,7 +36,9 @@ struct TuneOptions {
   int accum = 2;  // triplets per optimiser step; the loss is divided by it, as upstream
   double beta1 = 0.9, beta2 = 0.95, weight_decay = 0.0, eps = 1e-8;
   TripletOptions triplets;
-  bool report_consistency = true;  // mean loss over the triplet set before and after tuning
+  ConsistencyLoss loss = ConsistencyLoss::kL1;  // the paper's
+  // Mean raw L1 |X1 - X2| over the triplet set before and after tuning (whatever the loss).
+  bool report_consistency = true;
 
   // The paper's per-dataset learning rates (appendix); 0 for an unknown name.
   static double DatasetLearningRate(const std::string& dataset);
@@ -56,12 +68,15 @@ using TuneProgress = std::function<void(int, int, double)>;
 TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images,
                 const TuneOptions& options, const TuneProgress& progress = {});
 
+// The loss between two pointmaps [H, W, 3] of the same view.
+at::Tensor PointmapConsistency(const at::Tensor& x1, const at::Tensor& x2, ConsistencyLoss loss);
+
 // The consistency loss of one triplet, as a differentiable scalar: ref is encoded once and used for
 // both pairs, the two pairs run as one batch where shapes allow, and only head 1 runs.
 at::Tensor TripletLoss(model::Dust3r& model, const at::Tensor& ref, const at::Tensor& src1,
-                       const at::Tensor& src2);
+                       const at::Tensor& src2, ConsistencyLoss loss = ConsistencyLoss::kL1);
 
-// Mean consistency loss over the triplets, without gradients.
+// Mean raw L1 consistency over the triplets, without gradients.
 double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& images,
                        const std::vector<Triplet>& triplets);
 
