@@ -11,6 +11,7 @@
 #include "test3r/recon/reconstruct.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/overwrite_guard.h"
 #include "tuning_flags.h"
 
 namespace test3r::cli {
@@ -29,6 +30,9 @@ void RunTune(const TuneArgs& a) {
   if (a.images.empty()) Fail("tune needs at least one image");
   const ttt::TuneOptions o = a.tune.Resolve();
   CheckOutputFile(a.out, "--out");
+  std::vector<std::string> inputs = a.source.Files();
+  inputs.insert(inputs.end(), a.images.begin(), a.images.end());
+  CheckNotAnInput(a.out, inputs, "--out");
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
   const c10::Device device = model::ModelDevice(net);

@@ -178,6 +178,26 @@ TEST_F(ReconstructCli, BadInputsFailCleanly) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// Outputs never overwrite what the run reads: a photo given as --save-pairs, or the checkpoint
+// being loaded given as tune --out, is refused before any work and left as it was.
+TEST_F(ReconstructCli, NeverOverwritesAnInput) {
+  const std::string photo = dir_ + "/img/v0.png";
+  const std::string before = test3r::ReadFile(photo);
+  ExpectOneLineError(RunCli(Base() + Images() + " --save-pairs " + dir_ + "/img/../img/v0.png" +
+                            " --out " + dir_ + "/o1"),
+                     "is an input of this run");
+  EXPECT_EQ(test3r::ReadFile(photo), before);
+  EXPECT_FALSE(fs::exists(dir_ + "/o1"));
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  fs::copy(std::string(source) + "/models/test3r_small", dir_ + "/model");
+  const std::string weights = test3r::ReadFile(dir_ + "/model/model.safetensors");
+  ExpectOneLineError(RunCli("tune --weights " + dir_ + "/model --threads 1 --out " + dir_ +
+                            "/model/model.safetensors " + Images()),
+                     "--out " + dir_ + "/model/model.safetensors: is an input");
+  EXPECT_EQ(test3r::ReadFile(dir_ + "/model/model.safetensors"), weights);
+}
+
 TEST_F(ReconstructCli, TestTimeTrainingSavesPromptsThatLoadBack) {
   const std::string prompts = dir_ + "/prompts.safetensors";
   const std::string ttt = " --ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 4 ";

@@ -1,5 +1,6 @@
 #include "runtime_flags.h"
 
+#include <filesystem>
 #include <map>
 
 #include "test3r/model/weights.h"
@@ -59,6 +60,14 @@ void AddModelFlags(CLI::App& app, ModelSource* s, bool allow_random) {
   } else {
     w->required();
   }
+}
+
+std::vector<std::string> ModelSource::Files() const {
+  namespace fs = std::filesystem;
+  if (weights.empty()) return {random_init};
+  const fs::path w(weights), parent = w.parent_path().empty() ? "." : w.parent_path();
+  return {weights, (w / "model.safetensors").string(), (w / "config.json").string(),
+          (parent / "config.json").string()};
 }
 
 model::Dust3r MakeModel(const ModelSource& s, const model::RuntimeOptions& runtime) {

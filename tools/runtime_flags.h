@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "test3r/model/dust3r.h"
 #include "test3r/model/runtime.h"
@@ -21,6 +22,8 @@ struct ModelSource {
   std::string weights;
   std::string random_init;
   uint64_t seed = 0;
+  // Every file loading the model may read: outputs must not be one of them (CheckNotAnInput).
+  std::vector<std::string> Files() const;
 };
 void AddModelFlags(CLI::App& app, ModelSource* source, bool allow_random = true);
 // Loads or builds the model and places it as the runtime options say.

@@ -263,6 +263,17 @@ TEST(GlobalAlignerSizes, MixedImageSizes) {
   }
   EXPECT_LT(scene.loss_curve.front(), 1e-3);
   EXPECT_LT(scene.final_loss, 1e-2);
+
+  // Known cameras on portrait beside landscape (cameras.json of test3r's own run): each pair is
+  // registered with the camera that sees view j's pixels, so the sizes never clash.
+  at::Tensor poses = torch::eye(4).repeat({3, 1, 1});
+  for (int k = 0; k < 3; ++k) poses[k][0][3] = xs[k];
+  opt.known_poses = poses;
+  opt.known_focals = torch::full({3}, f);
+  opt.init = "known_poses";
+  const Scene known = GlobalAlign(pairs, opt);
+  EXPECT_LT(align::testing::MaxAbsDiff(known.poses_c2w, poses), 1e-4);
+  EXPECT_LT(known.final_loss, 1e-2);
 }
 
 }  // namespace test3r::align

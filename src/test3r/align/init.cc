@@ -302,12 +302,18 @@ void GlobalAligner::InitKnownPoses() {
   std::map<int, std::tuple<double, int, double>> best;  // image -> (score, edge, scale)
   for (int e = 0; e < m.num_edges; ++e) {
     const auto [i, j] = m.edges[e];
-    const double thr = std::min(m.opt.min_conf_thr, m.conf_i[e].min().item<double>() - 0.1);
-    const at::Tensor mask = m.conf_i[e] > thr;
+    // Upstream masks view j's points with view i's confidence and projects them with camera i's
+    // intrinsics, which only holds when both images have one size (upstream fails otherwise):
+    // kept there for parity; images of different sizes (portrait beside landscape) use view j's
+    // own confidence and intrinsics, the camera that sees those pixels.
+    const int cam = m.shapes[i] == m.shapes[j] ? i : j;
+    const at::Tensor& conf = cam == i ? m.conf_i[e] : m.conf_j[e];
+    const double thr = std::min(m.opt.min_conf_thr, conf.min().item<double>() - 0.1);
+    const at::Tensor mask = conf > thr;
     const int own = m.BestOwnEdge(j);
     const auto pnp =
-        m.SolvePnp(m.pred_j[e], mask, focals[i].item<double>(), pp[i][0].item<double>(),
-                   pp[i][1].item<double>(), own >= 0 ? m.pred_i[own] : at::Tensor(),
+        m.SolvePnp(m.pred_j[e], mask, focals[cam].item<double>(), pp[cam][0].item<double>(),
+                   pp[cam][1].item<double>(), own >= 0 ? m.pred_i[own] : at::Tensor(),
                    own >= 0 ? m.conf_i[own] : at::Tensor());
     if (!pnp) Fail("init known_poses: PnP failed for edge (", i, ", ", j, ")");
     const at::Tensor rel = torch::stack({Eye4(m.fopt), pnp->cam_to_world.to(m.fopt)});
