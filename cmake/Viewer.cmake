@@ -89,6 +89,7 @@ if(TEST3R_BUILD_TESTS)
   # (skipped, with a message) where node, chromium or viewer/node_modules is missing.
   add_test(NAME viewer_browser
            COMMAND bash ${PROJECT_SOURCE_DIR}/viewer/test/run_browser_tests.sh
-                   $<TARGET_FILE:test3r_viewer_test_pages> ${CMAKE_CURRENT_BINARY_DIR}/viewer_browser_test)
+                   $<TARGET_FILE:test3r_viewer_test_pages> ${CMAKE_CURRENT_BINARY_DIR}/viewer_browser_test
+                   $<TARGET_FILE:test3r_cli> ${PROJECT_SOURCE_DIR}/configs/small_random.json)
   set_tests_properties(viewer_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()

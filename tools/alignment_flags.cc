@@ -9,6 +9,16 @@ void AlignmentFlags::Resolve(recon::ReconstructOptions* options) const {
   if (!poses.empty()) options->known_cameras = recon::ReadCamerasJson(poses);
 }
 
+exporter::ExportOptions AlignmentFlags::Exports(const recon::ReconstructResult& r,
+                                                const recon::ReconstructOptions& o) const {
+  exporter::ExportOptions e = exports;
+  e.min_conf_thr = o.align.min_conf_thr;
+  e.pair_viewer = r.used_pair_viewer;
+  e.viewer = !no_viewer;
+  e.run_info = recon::DescribeRun(r, o);
+  return e;
+}
+
 void AddAlignmentFlags(CLI::App& cmd, recon::ReconstructOptions* o, AlignmentFlags* f) {
   align::GlobalAlignOptions& a = o->align;
   cmd.add_option("--niter", a.niter, "global-alignment iterations")->capture_default_str();
@@ -36,6 +46,10 @@ void AddAlignmentFlags(CLI::App& cmd, recon::ReconstructOptions* o, AlignmentFla
       ->capture_default_str();
   cmd.add_option("--colmap-points", f->exports.colmap_max_points,
                  "at most this many points in sparse/0/points3D.txt")
+      ->capture_default_str();
+  cmd.add_flag("--no-viewer", f->no_viewer, "do not write viewer.html (the browser page)");
+  cmd.add_option("--viewer-points", f->exports.viewer_points,
+                 "at most this many points in viewer.html (a uniform subsample above)")
       ->capture_default_str();
 }
 

@@ -13,8 +13,12 @@ namespace test3r::cli {
 struct AlignmentFlags {
   std::string poses;  // --poses cameras.json
   exporter::ExportOptions exports;
+  bool no_viewer = false;
   // Applies --poses (read into options->known_cameras).
   void Resolve(recon::ReconstructOptions* options) const;
+  // The export options of a finished run (threshold, pair viewer, the viewer's run info).
+  exporter::ExportOptions Exports(const recon::ReconstructResult& result,
+                                  const recon::ReconstructOptions& options) const;
 };
 
 // --niter --schedule --lr --min-conf-thr --focal [--poses --clean-depth --mask-sky --cam-size

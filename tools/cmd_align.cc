@@ -51,10 +51,7 @@ void RunAlign(AlignArgs& a) {
   PrintSceneResult(r.scene, r.used_pair_viewer);
 
   const Stopwatch export_time;
-  exporter::ExportOptions exports = a.alignment.exports;
-  exports.min_conf_thr = o.align.min_conf_thr;
-  exports.pair_viewer = r.used_pair_viewer;
-  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, exports), a.out);
+  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)), a.out);
   PrintStages(
       {{"load", load}, {"alignment", r.seconds.alignment}, {"export", export_time.Seconds()}});
 }

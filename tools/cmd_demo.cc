@@ -10,8 +10,6 @@
 #include "output.h"
 #include "runtime_flags.h"
 #include "test3r/demo/demo.h"
-#include "test3r/model/weights.h"
-#include "test3r/synth/synth.h"
 #include "test3r/util/error.h"
 #include "tuning_flags.h"
 
@@ -71,6 +69,8 @@ void RunDemo(DemoArgs& a) {
             << demo::FormatDemoTable(r)
             << "(Acc / Comp: mean and median distances after the protocol's normalisation, lower "
                "is better; NC: normal consistency, higher is better)\n";
+  if (!r.page.empty())
+    std::cout << "open " << r.page << " in a browser to see the three reconstructions\n";
 }
 
 }  // namespace
@@ -94,6 +94,11 @@ void RegisterDemo(CLI::App& app) {
   cmd->add_option("--focal-range", args->focal_range, "MIN,MAX focal in image widths")
       ->delimiter(',')
       ->expected(2)
+      ->capture_default_str();
+  cmd->add_flag(
+      "--no-viewer", [args](int64_t n) { args->options.viewer = n == 0; },
+      "do not write the browser pages (index.html, viewer.html)");
+  cmd->add_option("--viewer-points", o.viewer_points, "at most this many points per page scene")
       ->capture_default_str();
   AddTuneFlags(*cmd, &args->tune, "ttt-");
   AddRuntimeFlags(*cmd, &args->runtime);

@@ -13,6 +13,7 @@
 #include "test3r/recon/pairs_file.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/overwrite_guard.h"
 #include "tuning_flags.h"
 
 namespace test3r::cli {
@@ -42,8 +43,15 @@ void RunReconstruct(ReconstructArgs& a) {
   if (paths.empty()) Fail("no images: give IMAGES... or --images DIR");
   a.alignment.Resolve(&o);
   CheckOutputDirectory(a.out);
-  if (!a.save_pairs.empty()) CheckOutputFile(a.save_pairs, "--save-pairs");
-  if (!a.save_prompts.empty()) CheckOutputFile(a.save_prompts, "--save-prompts");
+  std::vector<std::string> inputs = a.source.Files();
+  inputs.insert(inputs.end(), paths.begin(), paths.end());
+  inputs.push_back(a.load_prompts);
+  for (const auto& [file, flag] :
+       {std::pair{a.save_pairs, "--save-pairs"}, std::pair{a.save_prompts, "--save-prompts"}}) {
+    if (file.empty()) continue;
+    CheckOutputFile(file, flag);
+    CheckNotAnInput(file, inputs, flag);
+  }
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
   const auto& c = net->config();
@@ -88,10 +96,7 @@ void RunReconstruct(ReconstructArgs& a) {
   }
 
   const Stopwatch export_time;
-  exporter::ExportOptions exports = a.alignment.exports;
-  exports.min_conf_thr = o.align.min_conf_thr;
-  exports.pair_viewer = r.used_pair_viewer;
-  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, exports), a.out);
+  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)), a.out);
   PrintStages({{"load", model_load + r.seconds.load},
                {"ttt", r.seconds.ttt},
                {"inference", r.seconds.inference},

@@ -18,11 +18,13 @@ void RegisterMetrics(CLI::App& app);
 void RegisterEval(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterDemo(CLI::App& app);
+void RegisterView(CLI::App& app);
 
 inline void RegisterCommands(CLI::App& app) {
-  for (auto* add : {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages,
-                    RegisterTune, RegisterReconstruct, RegisterAlign, RegisterBenchScene,
-                    RegisterSynth, RegisterMetrics, RegisterEval, RegisterTrain, RegisterDemo})
+  for (auto* add :
+       {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages, RegisterTune,
+        RegisterReconstruct, RegisterAlign, RegisterBenchScene, RegisterSynth, RegisterMetrics,
+        RegisterEval, RegisterTrain, RegisterDemo, RegisterView})
     add(app);
 }
 

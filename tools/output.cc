@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -85,7 +86,10 @@ void PrintSceneResult(const align::Scene& scene, bool pair_viewer) {
 void PrintExport(const exporter::ExportSummary& s, const std::string& out) {
   std::cout << "wrote " << s.files.size() << " files to " << out << " (scene.npz, scene.ply "
             << s.points << " points, scene.glb, cameras.json, sparse/0 with " << s.colmap_points
-            << " points, depth/, conf/, preview/)\n";
+            << " points, depth/, conf/, preview/";
+  const bool page = std::find(s.files.begin(), s.files.end(), "viewer.html") != s.files.end();
+  std::cout << (page ? ", viewer.html" : "") << ")\n";
+  if (page) std::cout << "open " << out << "/viewer.html in a browser to see the reconstruction\n";
 }
 
 }  // namespace test3r::cli

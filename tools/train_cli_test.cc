@@ -49,7 +49,8 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   EXPECT_NE(r.out.find("DUSt3R + Test3R "), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("DUSt3R + Test3R-S"), std::string::npos) << r.out;
   for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
-                        "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb"})
+                        "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb",
+                        "index.html", "dust3r/viewer.html", "test3r_s/viewer.html"})
     EXPECT_TRUE(fs::exists(dir + "/demo/" + f)) << f;
 
   // Bad input: one line naming the problem, nothing written.
@@ -60,6 +61,14 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   EXPECT_FALSE(fs::exists(dir + "/bad/model.safetensors"));
   r = Cli("train --data " + dir + "/data --out " + dir + "/bad");
   EXPECT_NE(r.err.find("exactly one of --config and --init"), std::string::npos) << r.err;
+  r = RunCli("view " + dir + "/demo");
+  EXPECT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("/demo/index.html"), std::string::npos) << r.out;
+  r = RunCli("view " + dir + "/demo/test3r");
+  EXPECT_NE(r.out.find("/demo/test3r/viewer.html"), std::string::npos) << r.out;
+  r = RunCli("view " + dir + "/data");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("no viewer.html"), std::string::npos) << r.err;
   r = Cli("demo --weights " + dir + "/nothing --out " + dir + "/demo2");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find(dir + "/nothing"), std::string::npos) << r.err;

@@ -256,6 +256,35 @@ test('the comparison page shows every scene, the metrics and the ground-truth to
   await page.close();
 });
 
+// A page that `test3r reconstruct` wrote (run_browser_tests.sh makes one when given the CLI).
+const reconstruction = process.env.TEST3R_RECONSTRUCTION;
+test('viewer.html of test3r reconstruct draws scene.ply\'s points at the export threshold',
+  {skip: reconstruction ? false : 'no test3r binary given to run_browser_tests.sh'}, async () => {
+    const header = fs.readFileSync(path.join(reconstruction, 'scene.ply')).subarray(0, 1024).toString('latin1');
+    const plyPoints = Number(/element vertex (\d+)/.exec(header)[1]);
+    const page = await context.newPage();
+    await page.goto(pathToFileURL(path.join(reconstruction, 'viewer.html')).href);
+    await waitReady(page);
+    assert.ok(plyPoints > 0);
+    assert.equal(await points(page), plyPoints);
+    await page.close();
+  });
+
+// The demo's comparison page (scripts/readme_screenshot.sh points TEST3R_DEMO_PAGE at a fresh
+// `test3r demo`'s index.html); its screenshot is the README's picture.
+const demoPage = process.env.TEST3R_DEMO_PAGE;
+test('the demo\'s index.html shows its runs and their metric table',
+  {skip: demoPage ? false : 'TEST3R_DEMO_PAGE is not set'}, async () => {
+    const page = await context.newPage();
+    await page.goto(pathToFileURL(demoPage).href);
+    await waitReady(page);
+    assert.ok(await page.locator('#labels .label').count() >= 3);
+    assert.ok(await page.locator('#metrics-table tbody tr').count() >= 3);
+    await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+    await page.screenshot({path: process.env.TEST3R_DEMO_SCREENSHOT || path.join(pages, 'demo.png')});
+    await page.close();
+  });
+
 test('without WebGL the page shows an error and never becomes ready', async () => {
   const noWebgl = await launch(['--disable-3d-apis']);
   try {

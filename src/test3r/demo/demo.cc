@@ -1,13 +1,18 @@
 #include "test3r/demo/demo.h"
 
+#include <torch/torch.h>
+
 #include <filesystem>
 #include <iomanip>
 #include <sstream>
 
+#include "test3r/align/geometry.h"
 #include "test3r/eval/datasets.h"
 #include "test3r/eval/runner.h"
 #include "test3r/exporter/exporter.h"
 #include "test3r/util/error.h"
+#include "test3r/viewer/scene_adapter.h"
+#include "test3r/viewer/viewer.h"
 
 namespace fs = std::filesystem;
 
@@ -22,6 +27,81 @@ ttt::TuneOptions DemoOptions::DefaultTuning() {
   o.triplets.distinct_sources = true;
   return o;
 }
+
+namespace {
+
+// The ground truth's world points of every valid pixel, coloured by the images.
+viewer::PointCloud TruthCloud(const eval::EvalScene& truth, std::vector<at::Tensor>* per_view) {
+  viewer::PointCloud cloud;
+  for (size_t i = 0; i < truth.images.size(); ++i) {
+    std::vector<float> xyz;
+    std::vector<uint8_t> valid;
+    eval::DepthToWorld(truth.depths[i], truth.intrinsics[i], truth.poses[i], &xyz, &valid);
+    const at::Tensor rgb = truth.images[i].rgb.reshape({-1, 3}).contiguous();
+    const uint8_t* colour = rgb.data_ptr<uint8_t>();
+    at::Tensor view = torch::full({static_cast<int64_t>(valid.size()), 3}, NAN);
+    for (size_t p = 0; p < valid.size(); ++p) {
+      if (!valid[p]) continue;
+      for (int c = 0; c < 3; ++c) {
+        cloud.xyz.push_back(xyz[3 * p + c]);
+        cloud.rgb.push_back(colour[3 * p + c]);
+        view[p][c] = xyz[3 * p + c];
+      }
+    }
+    per_view->push_back(view);
+  }
+  return cloud;
+}
+
+// The run's page data moved into the ground truth's frame by the similarity that best maps its
+// confident points onto the ground-truth points of the same pixels, so that the comparison page
+// can show every run with one camera.
+viewer::ViewerScene InTruthFrame(const recon::ReconstructResult& r,
+                                 const std::vector<at::Tensor>& truth_points) {
+  std::vector<at::Tensor> x, y, w;
+  for (size_t i = 0; i < truth_points.size(); ++i) {
+    const at::Tensor pred = r.scene.pts3d[i].detach().cpu().to(torch::kFloat32).reshape({-1, 3});
+    const at::Tensor gt = truth_points[i];
+    const at::Tensor ok = torch::isfinite(gt).all(1) & torch::isfinite(pred).all(1) &
+                          r.scene.masks[i].cpu().reshape({-1});
+    x.push_back(pred.index({ok}));
+    y.push_back(gt.index({ok}));
+    w.push_back(r.scene.conf[i].detach().cpu().to(torch::kFloat32).reshape({-1}).index({ok}));
+  }
+  viewer::ViewerScene page = viewer::MakeViewerScene(r.scene, r.images);
+  const at::Tensor xs = torch::cat(x);
+  if (xs.size(0) < 3) return page;  // nothing to register: keep the run's own frame
+  const align::Similarity sim = align::RigidPointsRegistration(xs, torch::cat(y), torch::cat(w));
+  const at::Tensor mt = sim.Matrix().to(torch::kFloat64).contiguous();
+  const double* m = mt.data_ptr<double>();  // [[s R, t], [0, 1]] row-major
+  const auto map = [&](const double p[3], double out[3]) {
+    for (int r = 0; r < 3; ++r)
+      out[r] = m[4 * r] * p[0] + m[4 * r + 1] * p[1] + m[4 * r + 2] * p[2] + m[4 * r + 3];
+  };
+  for (size_t k = 0; k < page.xyz.size(); k += 3) {
+    const double p[3] = {page.xyz[k], page.xyz[k + 1], page.xyz[k + 2]};
+    double q[3];
+    map(p, q);
+    for (int c = 0; c < 3; ++c) page.xyz[k + c] = static_cast<float>(q[c]);
+  }
+  const at::Tensor rt = sim.rotation.to(torch::kFloat64).cpu().contiguous();
+  const double* rot = rt.data_ptr<double>();
+  for (viewer::ViewerCamera& cam : page.cameras) {
+    const double centre[3] = {cam.cam_to_world[3], cam.cam_to_world[7], cam.cam_to_world[11]};
+    double moved[3];
+    map(centre, moved);
+    for (int r = 0; r < 3; ++r) {
+      double row[3] = {0, 0, 0};
+      for (int c = 0; c < 3; ++c)
+        for (int k = 0; k < 3; ++k) row[c] += rot[3 * r + k] * cam.cam_to_world[4 * k + c];
+      for (int c = 0; c < 3; ++c) cam.cam_to_world[4 * r + c] = row[c];
+      cam.cam_to_world[4 * r + 3] = moved[r];
+    }
+  }
+  return page;
+}
+
+}  // namespace
 
 DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHooks& hooks) {
   const model::InputSize input = net->config().Input();
@@ -52,6 +132,10 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
   recon.align.schedule = "linear";  // Test3R's evaluation setting
   eval::EvalOptions scoring;
   scoring.dataset = eval::DatasetKind::kSynthetic;
+  std::vector<at::Tensor> truth_points;
+  const viewer::PointCloud truth_cloud = TruthCloud(truth, &truth_points);
+  std::vector<viewer::ViewerScene> pages;
+  std::vector<std::string> page_names;
   struct Variant {
     const char* dir;
     const char* label;
@@ -83,10 +167,36 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
     if (run.ok) {
       exporter::ExportOptions exports;
       exports.colmap = false;
+      exports.viewer = options.viewer;
+      exports.viewer_points = options.viewer_points;
+      exports.min_conf_thr = recon.align.min_conf_thr;
+      exports.run_info = recon::DescribeRun(r, recon);
       exporter::ExportScene(r.scene, r.images, run.dir, exports);
+      if (options.viewer) {
+        pages.push_back(InTruthFrame(r, truth_points));
+        page_names.push_back(run.label);
+      }
     }
     result.runs.push_back(run);
     if (hooks.run_finished) hooks.run_finished(result.runs.back(), r);
+  }
+  if (options.viewer && !pages.empty()) {
+    viewer::ComparisonPage page;
+    for (size_t k = 0; k < pages.size(); ++k) page.scenes.push_back({page_names[k], &pages[k]});
+    page.metrics.columns = {"method", "Acc", "Acc-med", "Comp", "Comp-med", "NC", "NC-med"};
+    for (const DemoRun& run : result.runs) {
+      if (!run.ok) continue;
+      const eval::ReconstructionMetrics& m = run.metrics;
+      page.metrics.rows.push_back(
+          {run.label, m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med});
+    }
+    page.ground_truth = truth_cloud;
+    viewer::ViewerOptions view;
+    view.max_points = options.viewer_points;
+    view.conf_threshold = recon.align.min_conf_thr;
+    view.title = "test3r demo: DUSt3R, + Test3R, + Test3R-S";
+    result.page = (fs::path(options.out_dir) / "index.html").string();
+    viewer::WriteComparisonHtml(result.page, page, view);
   }
   return result;
 }

@@ -23,6 +23,8 @@ struct DemoOptions {
   // The held-out domain of docs/results.md.
   uint64_t scene_seed = 4242;
   std::string style = "pastel";
+  bool viewer = true;  // each run's viewer.html and the comparison page index.html
+  size_t viewer_points = 500000;
   int views = 5;
   double focal_min = 1.2, focal_max = 1.6;  // image widths
   // Test3R settings, chosen on the validation scenes of docs/results.md (not the test scenes).
@@ -44,6 +46,7 @@ struct DemoResult {
   synth::SynthOptions scene;
   std::string scene_dir;
   std::vector<DemoRun> runs;
+  std::string page;  // index.html: the runs side by side with the ground truth ("" if not written)
 };
 
 struct DemoHooks {

@@ -18,6 +18,8 @@
 #include "test3r/io/ply.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/viewer/scene_adapter.h"
+#include "test3r/viewer/viewer.h"
 
 namespace fs = std::filesystem;
 
@@ -229,6 +231,14 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
   if (options.glb) {
     const std::string bytes = internal::GlbBytes(views, points, options.cam_size);
     WriteFileAtomic(rel("scene.glb"), bytes);
+  }
+  if (options.viewer) {
+    viewer::ViewerOptions page;
+    page.max_points = options.viewer_points;
+    page.conf_threshold = options.min_conf_thr;
+    page.title = "test3r: " + out.filename().string();
+    viewer::WriteViewerHtml(rel("viewer.html"),
+                            viewer::MakeViewerScene(scene, images, options.run_info), page);
   }
   if (options.colmap) {
     MakeDir(out / "sparse" / "0");

@@ -12,11 +12,14 @@
 //   conf/<i>.npy                 float32 confidence
 //   preview/<i>_depth.png, preview/<i>_conf.png   colour-mapped maps for a quick look
 //   sparse/0/{cameras,images,points3D}.txt       COLMAP text model at the original resolution
+//   viewer.html                  the self-contained browser page (viewer/): every point with its
+//                                confidence, the cameras with their images, the run's numbers
 // <i> is the image index written with three digits (000, 001, ...).
 
 #include <ATen/core/Tensor.h>
 
 #include <array>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -31,6 +34,9 @@ struct ExportOptions {
   double cam_size = 0;             // frustum depth in scene units in scene.glb; 0 = automatic
   double min_conf_thr = 3;         // recorded in cameras.json (the masks are the scene's)
   bool pair_viewer = false;        // recorded in cameras.json
+  bool viewer = true;              // viewer.html
+  size_t viewer_points = 500000;   // points in viewer.html (a uniform subsample above this)
+  nlohmann::json run_info = nlohmann::json::object();  // the page's panel (recon::DescribeRun)
 };
 
 struct ExportSummary {

@@ -23,6 +23,8 @@
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/testing.h"
+#include "test3r/viewer/scene_adapter.h"
+#include "test3r/viewer/viewer.h"
 
 namespace fs = std::filesystem;
 
@@ -120,11 +122,29 @@ TEST_F(Export, WritesEveryFile) {
   for (const char* f :
        {"scene.npz", "scene.ply", "scene.glb", "cameras.json", "sparse/0/cameras.txt",
         "sparse/0/images.txt", "sparse/0/points3D.txt", "depth/000.npy", "depth/002.png",
-        "conf/001.npy", "preview/000_depth.png", "preview/002_conf.png"})
+        "conf/001.npy", "preview/000_depth.png", "preview/002_conf.png", "viewer.html"})
     EXPECT_TRUE(fs::exists(Out() + "/" + f)) << f;
-  EXPECT_EQ(s.files.size(), 7u + 5u * kN);
+  EXPECT_EQ(s.files.size(), 8u + 5u * kN);
   for (const auto& e : fs::recursive_directory_iterator(Out()))  // no temporary left behind
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+}
+
+// viewer.html holds every point with its confidence; at the export threshold the page draws
+// exactly scene.ply's points.
+TEST_F(Export, ViewerPageCountsThePlyPointsAtTheExportThreshold) {
+  ExportOptions o;
+  o.min_conf_thr = 3;
+  o.run_info = {{"images", kN}};
+  const ExportSummary s = ExportScene(scene_, images_, Out(), o);
+  const viewer::ViewerScene page = viewer::MakeViewerScene(scene_, images_);
+  EXPECT_EQ(viewer::PointsAbove(page, o.min_conf_thr), s.points);
+  EXPECT_GT(page.num_points(), s.points);  // the page also holds the points below the threshold
+  const std::string html = ReadFile(Out() + "/viewer.html");
+  EXPECT_NE(html.find("<html"), std::string::npos);
+  o.viewer = false;
+  fs::remove_all(Out());
+  ExportScene(scene_, images_, Out(), o);
+  EXPECT_FALSE(fs::exists(Out() + "/viewer.html"));
 }
 
 TEST_F(Export, NpzHoldsThePerImageArrays) {

@@ -105,6 +105,41 @@ std::vector<image::Image> LoadImages(const std::vector<std::string>& paths,
   return images;
 }
 
+nlohmann::json DescribeRun(const ReconstructResult& r, const ReconstructOptions& o) {
+  nlohmann::json j;
+  j["images"] = r.images.size();
+  if (!r.images.empty()) {
+    j["network size"] =
+        std::to_string(r.images[0].width) + "x" + std::to_string(r.images[0].height);
+  }
+  j["pairs"] = r.pairs.size();
+  j["scene graph"] = o.scene_graph;
+  if (r.used_pair_viewer) {
+    j["alignment"] = "pair viewer";
+  } else {
+    j["alignment"] = {{"iterations", r.scene.loss_curve.size()},
+                      {"final loss", r.scene.final_loss},
+                      {"schedule", o.align.schedule},
+                      {"lr", o.align.lr}};
+  }
+  j["confidence threshold"] = o.align.min_conf_thr;
+  j["seconds"] = {{"load", r.seconds.load},
+                  {"test3r", r.seconds.ttt},
+                  {"inference", r.seconds.inference},
+                  {"alignment", r.seconds.alignment}};
+  if (r.tuning && o.ttt) {
+    j["test3r"] = {{"prompts", model::ToString(o.ttt->variant)},
+                   {"loss", ttt::ToString(o.ttt->loss)},
+                   {"prompt length", o.ttt->prompt_length},
+                   {"lr", o.ttt->lr},
+                   {"epochs", o.ttt->epochs},
+                   {"triplets", r.tuning->num_triplets},
+                   {"consistency before", r.tuning->consistency_before},
+                   {"consistency after", r.tuning->consistency_after}};
+  }
+  return j;
+}
+
 ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const ReconstructOptions& o,
                               const ReconstructHooks& hooks) {
   o.Validate();

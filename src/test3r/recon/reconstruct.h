@@ -10,6 +10,7 @@
 #include <ATen/core/Tensor.h>
 
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -92,6 +93,11 @@ image::Resize NetworkInput(const model::ModelConfig& config, int size = 0, bool 
 // image::LoadImage for every path (errors name the file).
 std::vector<image::Image> LoadImages(const std::vector<std::string>& paths,
                                      const image::Resize& resize);
+
+// The run's numbers, e.g. for the viewer's panel: images and their network size, the alignment
+// (pair viewer, or iterations and final loss), seconds per stage, Test3R's settings and
+// consistency before and after.
+nlohmann::json DescribeRun(const ReconstructResult& result, const ReconstructOptions& options);
 
 // The whole pipeline. `net` may be null only for saved predictions. A single image is duplicated
 // as upstream does. Nothing is written to disk.

@@ -82,6 +82,19 @@ ViewerScene MakeViewerScene(const align::Scene& scene, const std::vector<image::
     cam.cy = pp[i][1].item<double>();
     cam.width = w;
     cam.height = h;
+    // A degenerate alignment (e.g. upstream's focal estimate clipped to 0 for a weak model) must
+    // not hide the rest: the frustum is drawn with a 60 degree field of view and the camera says
+    // why.
+    bool finite_pose = true;
+    for (double v : cam.cam_to_world) finite_pose = finite_pose && std::isfinite(v);
+    if (!(cam.fx > 0) || !std::isfinite(cam.fx) || !std::isfinite(cam.cx) ||
+        !std::isfinite(cam.cy) || !finite_pose) {
+      cam.fx = cam.fy = std::max(w, h) / (2 * std::tan(M_PI / 6));
+      cam.cx = w / 2.0;
+      cam.cy = h / 2.0;
+      if (!finite_pose) cam.cam_to_world = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+      cam.name += " (degenerate camera: focal " + std::to_string(focals[i].item<double>()) + ")";
+    }
     if (im.rgb.defined()) cam.thumbnail_jpeg = Thumbnail(rgb, options);
     out.cameras.push_back(std::move(cam));
   }

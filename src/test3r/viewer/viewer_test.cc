@@ -334,5 +334,24 @@ TEST(SceneAdapter, KeepsFinitePointsWithTheirConfidenceCameraAndThumbnail) {
   EXPECT_THROW(MakeViewerScene(scene, images), Error);
 }
 
+// A degenerate camera (focal 0, as upstream's clipped estimate gives for a weak model) keeps the
+// page usable: a nominal frustum, and the camera's name says why.
+TEST(SceneAdapter, DegenerateCamerasGetANominalFrustum) {
+  align::Scene scene;
+  scene.poses_c2w = torch::eye(4).unsqueeze(0);
+  scene.focals = torch::zeros({1});
+  scene.principal_points = torch::tensor({{2.0, 1.5}});
+  scene.pts3d.push_back(torch::rand({3, 4, 3}) + 1);
+  scene.conf.push_back(torch::full({3, 4}, 5.0f));
+  image::Image im;
+  im.height = 3;
+  im.width = 4;
+  const ViewerScene v = MakeViewerScene(scene, {im});
+  ASSERT_EQ(v.cameras.size(), 1u);
+  EXPECT_GT(v.cameras[0].fx, 0);
+  EXPECT_NE(v.cameras[0].name.find("degenerate camera"), std::string::npos);
+  EXPECT_NO_THROW(ViewerHtml(v));
+}
+
 }  // namespace
 }  // namespace test3r::viewer
