@@ -28,6 +28,7 @@ struct EvalArgs {
   eval::ModelEvalOptions model;
   bool ttt = false;
   TuneFlags tune;
+  std::string shard = "0/1";
 };
 
 std::string MethodLabel(const ModelSource& s) {
@@ -51,8 +52,15 @@ void RunEval(EvalArgs& a) {
     std::cout << "Test3R: lr " << t.lr << ", " << t.epochs << " epoch(s)\n";
   }
   if (o.method.empty()) o.method = MethodLabel(a.source);
+  o.shard = eval::ParseShard(a.shard);
+  o.settings["model"] = a.source.weights.empty() ? "random-init " + a.source.random_init +
+                                                       " seed " + std::to_string(a.source.seed)
+                                                 : a.source.weights;
   // Opening the dataset first reports a bad root or scene before the model is loaded.
-  const int total = static_cast<int>(eval::Dataset::Open(o.dataset, o.data)->scenes().size());
+  const int total = static_cast<int>(
+      eval::ShardScenes(static_cast<int>(eval::Dataset::Open(o.dataset, o.data)->scenes().size()),
+                        o.shard)
+          .size());
   model::Dust3r net = MakeModel(a.source, a.runtime);
 
   ProgressBar bar("eval " + a.dataset, total);
@@ -77,7 +85,13 @@ void RunEval(EvalArgs& a) {
     if (result == nullptr) return bar.Update(done, scene);
     std::ostringstream s;
     s << scene;
-    if (!result->ok) {
+    if (!result->rerun_reason.empty())
+      std::cerr << "\n"
+                << scene << ": re-run, its earlier file is " << result->rerun_reason << "\n";
+    if (result->resumed) {
+      std::cerr << "\n" << scene << ": skipped (done)\n";
+      s << " skipped (done)";
+    } else if (!result->ok) {
       std::cerr << "\n" << scene << " failed: " << result->error << "\n";
       s << " FAILED";
     } else if (eval::IsDepthBenchmark(o.dataset)) {
@@ -98,7 +112,7 @@ void RunEval(EvalArgs& a) {
   }
   std::cout << eval::FormatTable(r.summary) << "wrote "
             << (fs::path(o.out_dir) / a.dataset).string()
-            << "/{results.csv, summary.json, table.txt, scenes/*.json}\n";
+            << "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
 }
 
 }  // namespace
@@ -140,6 +154,11 @@ void RegisterEval(CLI::App& app) {
       ->capture_default_str();
   AddAlignmentFlags(*cmd, &r, nullptr);
   cmd->add_option("--method", o.method, "row label of the table (default: the weights' name)");
+  cmd->add_flag("--resume", o.resume,
+                "keep the scenes whose file in --out holds a complete result of these settings");
+  cmd->add_option("--shard", args->shard, "K/N: only scenes K, K+N, K+2N, ... (eval-merge joins)")
+      ->capture_default_str();
+  MapOption(*cmd, "shard", "--shard");
   cmd->add_flag("--ttt", args->ttt, "Test3R: tune fresh prompts on every scene before inference");
   AddTuneFlags(*cmd, &args->tune, "ttt-");
   cmd->add_option("--load-prompts", args->model.load_prompts_dir,

@@ -16,13 +16,15 @@ void RegisterBenchScene(CLI::App& app);
 void RegisterSynth(CLI::App& app);
 void RegisterMetrics(CLI::App& app);
 void RegisterEval(CLI::App& app);
+void RegisterEvalMerge(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 
 inline void RegisterCommands(CLI::App& app) {
-  for (auto* add : {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages,
-                    RegisterTune, RegisterReconstruct, RegisterAlign, RegisterBenchScene,
-                    RegisterSynth, RegisterMetrics, RegisterEval, RegisterTrain, RegisterDemo})
+  for (auto* add :
+       {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages, RegisterTune,
+        RegisterReconstruct, RegisterAlign, RegisterBenchScene, RegisterSynth, RegisterMetrics,
+        RegisterEval, RegisterEvalMerge, RegisterTrain, RegisterDemo})
     add(app);
 }
 

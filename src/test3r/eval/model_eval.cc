@@ -1,5 +1,7 @@
 #include "test3r/eval/model_eval.h"
 
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <sstream>
 
@@ -36,6 +38,60 @@ std::string PromptFileName(const std::string& scene) {
   return name + ".safetensors";
 }
 
+namespace {
+
+std::string Number(double v) {  // a fixed text form, as RunSettings writes numbers
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.15g", v);  // the shortest form that reads back as v
+  if (std::strtod(buf, nullptr) != v) std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+// What of the reconstruction decides the results (not threads, devices or progress).
+nlohmann::json ReconstructionSettings(const recon::ReconstructOptions& r,
+                                      const std::string& load_prompts_dir) {
+  const align::GlobalAlignOptions& a = r.align;
+  nlohmann::json s = {{"size", r.size},
+                      {"square_ok", r.square_ok},
+                      {"scene_graph", r.scene_graph},
+                      {"pair_viewer_for_two", r.pair_viewer_for_two},
+                      {"focal", Number(r.focal)},
+                      {"clean_depth", r.clean_depth},
+                      {"mask_sky", r.mask_sky},
+                      {"align.niter", a.niter},
+                      {"align.lr", Number(a.lr)},
+                      {"align.schedule", a.schedule},
+                      {"align.lr_min", Number(a.lr_min)},
+                      {"align.init", a.init},
+                      {"align.niter_pnp", a.niter_pnp},
+                      {"align.dist", a.dist},
+                      {"align.conf", a.conf},
+                      {"align.min_conf_thr", Number(a.min_conf_thr)},
+                      {"align.optimize_pp", a.optimize_pp},
+                      {"align.seed", a.seed},
+                      {"load_prompts_dir", load_prompts_dir},
+                      {"ttt", r.ttt.has_value()}};
+  if (r.ttt) {
+    const ttt::TuneOptions& t = *r.ttt;
+    s.update({{"ttt.prompt_length", t.prompt_length},
+              {"ttt.variant", model::ToString(t.variant)},
+              {"ttt.order", model::ToString(t.order)},
+              {"ttt.lr", Number(t.lr)},
+              {"ttt.epochs", t.epochs},
+              {"ttt.accum", t.accum},
+              {"ttt.beta1", Number(t.beta1)},
+              {"ttt.beta2", Number(t.beta2)},
+              {"ttt.weight_decay", Number(t.weight_decay)},
+              {"ttt.eps", Number(t.eps)},
+              {"ttt.max_triplets", t.triplets.max_triplets},
+              {"ttt.distinct_sources", t.triplets.distinct_sources},
+              {"ttt.seed", t.triplets.seed}});
+  }
+  return s;
+}
+
+}  // namespace
+
 ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const ModelEvalOptions& m,
                               const SceneProgress& progress, const recon::ReconstructHooks& hooks) {
   m.Validate();
@@ -44,6 +100,7 @@ ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const Mod
   options.data.patch_size = input.patch_size;
   recon::ReconstructOptions recon = m.recon;
   if (recon.ttt) recon.ttt = m.Tuning(options.dataset);
+  options.settings.update(ReconstructionSettings(recon, m.load_prompts_dir));
   if (!m.save_prompts_dir.empty()) {
     std::error_code ec;
     fs::create_directories(m.save_prompts_dir, ec);

@@ -2,9 +2,11 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -12,6 +14,7 @@
 #include "test3r/io/json.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/memory.h"
 
 namespace fs = std::filesystem;
 
@@ -142,12 +145,10 @@ SceneResult ScoreDepth(const EvalScene& truth, const align::Scene& pred,
   return r;
 }
 
+// Every field the tables use; ParseSceneRecord reads them all back.
 nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
-  nlohmann::json j = {{"dataset", DatasetName(kind)},
-                      {"scene", r.scene},
-                      {"ok", r.ok},
-                      {"views", r.views},
-                      {"seconds", r.seconds}};
+  nlohmann::json j = {
+      {"dataset", DatasetName(kind)}, {"scene", r.scene}, {"ok", r.ok}, {"views", r.views}};
   if (!r.ok) {
     j["error"] = r.error;
     return j;
@@ -168,6 +169,50 @@ nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
               {"gt_points", m.gt_points}});
   }
   return j;
+}
+
+// The inverse of SceneJson; nlohmann exceptions for missing keys or wrong types.
+SceneResult SceneFromJson(DatasetKind kind, const nlohmann::json& j) {
+  SceneResult r;
+  r.scene = j.at("scene").get<std::string>();
+  r.ok = j.at("ok").get<bool>();
+  r.views = j.at("views").get<int>();
+  if (!r.ok) {
+    r.error = j.at("error").get<std::string>();
+    return r;
+  }
+  if (IsDepthBenchmark(kind)) {
+    DepthMetrics& m = r.depth;
+    m.absrel = j.at("absrel").get<double>();
+    m.inlier_ratio = j.at("inliers103").get<double>();
+    m.scale = j.at("scale").get<double>();
+    m.pixels = j.at("pixels").get<size_t>();
+  } else {
+    ReconstructionMetrics& m = r.reconstruction;
+    const auto values = m.TableMetrics();
+    for (size_t k = 0; k < values.size(); ++k)
+      *values[k] = j.at(ReconstructionMetrics::kTableMetricNames[k]).get<double>();
+    m.icp_fitness = j.at("icp_fitness").get<double>();
+    m.icp_inlier_rmse = j.at("icp_inlier_rmse").get<double>();
+    m.icp_transform = j.at("icp_transformation").get<Pose>();
+    m.pred_points = j.at("pred_points").get<size_t>();
+    m.gt_points = j.at("gt_points").get<size_t>();
+  }
+  return r;
+}
+
+// JSON numbers in a fixed text form: settings compare equal after a round trip through a file.
+std::string SettingText(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.15g", v);  // the shortest form that reads back as v
+  if (std::strtod(buf, nullptr) != v) std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+std::string Fixed(double v, int precision) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", precision, v);
+  return buf;
 }
 
 std::string TableName(DatasetKind kind) {
@@ -197,6 +242,8 @@ std::string Pad(const std::string& s, size_t width) {
 }
 
 void Summarise(EvalSummary* s) {
+  s->succeeded = 0;
+  for (const SceneResult& r : s->scenes) s->succeeded += r.ok ? 1 : 0;
   ReconstructionMetrics& m = s->reconstruction;
   m = ReconstructionMetrics();
   double rel = 0, tau = 0;
@@ -228,24 +275,159 @@ SceneResult ScoreScene(DatasetKind kind, const EvalScene& truth, const align::Sc
   return r;
 }
 
+Shard ParseShard(const std::string& text) {
+  const size_t slash = text.find('/');
+  auto whole = [](const std::string& part) {
+    return !part.empty() && part.size() <= 9 &&
+           std::all_of(part.begin(), part.end(), [](char c) { return c >= '0' && c <= '9'; });
+  };
+  if (slash == std::string::npos || !whole(text.substr(0, slash)) || !whole(text.substr(slash + 1)))
+    FailOption("shard", text, "expected K/N with whole numbers 0 <= K < N");
+  const Shard shard{std::stoi(text.substr(0, slash)), std::stoi(text.substr(slash + 1))};
+  if (shard.count < 1) FailOption("shard", text, "N must be at least 1");
+  if (shard.index >= shard.count) FailOption("shard", text, "K must be in [0, N)");
+  return shard;
+}
+
+std::vector<int> ShardScenes(int total, const Shard& shard) {
+  if (shard.count < 1 || shard.index < 0 || shard.index >= shard.count)
+    FailOption("shard", std::to_string(shard.index) + "/" + std::to_string(shard.count),
+               "K must be in [0, N)");
+  std::vector<int> indices;
+  for (int i = shard.index; i < total; i += shard.count) indices.push_back(i);
+  return indices;
+}
+
+nlohmann::json RunSettings(const EvalOptions& o) {
+  nlohmann::json s = o.settings.is_object() ? o.settings : nlohmann::json::object();
+  const DatasetOptions& d = o.data;
+  const ReconstructionOptions& r = o.reconstruction;
+  const DepthOptions& m = o.depth;
+  s.update({{"dataset", DatasetName(o.dataset)},
+            {"method", o.method},
+            {"data.size", d.size},
+            {"data.patch_size", d.patch_size},
+            {"data.max_views", d.max_views},
+            {"data.keyframe_every", d.keyframe_every},
+            {"data.split", d.split}});
+  if (IsDepthBenchmark(o.dataset)) {
+    s.update({{"depth.median_alignment", m.median_alignment},
+              {"depth.clip_min", SettingText(m.clip_min)},
+              {"depth.clip_max", SettingText(m.clip_max)},
+              {"depth.inlier_threshold", SettingText(m.inlier_threshold)}});
+  } else {
+    s.update({{"icp", r.icp},
+              {"icp.threshold", SettingText(r.icp_threshold)},
+              {"icp.max_iteration", r.icp_max_iteration},
+              {"icp.relative_fitness", SettingText(r.icp_relative_fitness)},
+              {"icp.relative_rmse", SettingText(r.icp_relative_rmse)},
+              {"normal_knn", r.normal_knn}});
+  }
+  return s;
+}
+
+std::string SceneFileName(const std::string& scene) { return SafeName(scene) + ".json"; }
+
+std::string SceneRecordJson(DatasetKind kind, const SceneResult& result,
+                            const nlohmann::json& settings) {
+  nlohmann::json j = SceneJson(kind, result);
+  j["settings"] = settings;
+  return io::DumpJsonWithInfinity(j) + "\n";
+}
+
+std::optional<SceneResult> ParseSceneRecord(const std::string& text, DatasetKind kind,
+                                            const std::string& scene,
+                                            const nlohmann::json& settings, std::string* why) {
+  std::string problem;
+  std::optional<SceneResult> result;
+  try {
+    const nlohmann::json j = io::ParseJsonWithInfinity(text, "");
+    if (!j.is_object()) {
+      problem = "not a JSON object";
+    } else if (j.value("dataset", std::string()) != DatasetName(kind)) {
+      problem = "not a " + DatasetName(kind) + " result";
+    } else if (j.value("scene", std::string()) != scene) {
+      problem = "the result of another scene";
+    } else if (!j.contains("settings") || j.at("settings") != settings) {
+      std::string key;
+      const nlohmann::json theirs = j.value("settings", nlohmann::json::object());
+      for (const auto& [k, v] : settings.items()) {
+        if (!theirs.contains(k) || theirs.at(k) != v) {
+          key = k;
+          break;
+        }
+      }
+      if (key.empty() && theirs.is_object()) {
+        for (const auto& item : theirs.items()) {
+          if (!settings.contains(item.key())) key = item.key();
+          if (!key.empty()) break;
+        }
+      }
+      problem = "from other settings" + (key.empty() ? "" : " (" + key + ")");
+    } else {
+      result = SceneFromJson(kind, j);
+    }
+  } catch (const std::exception& e) {
+    problem = std::string("incomplete or not JSON: ") + e.what();
+    problem = problem.substr(0, problem.find('\n'));
+  }
+  if (why != nullptr) *why = problem;
+  return result;
+}
+
+EvalSummary Summarize(DatasetKind kind, const std::string& method,
+                      std::vector<SceneResult> scenes) {
+  EvalSummary summary;
+  summary.dataset = kind;
+  summary.method = method;
+  summary.scenes = std::move(scenes);
+  Summarise(&summary);
+  return summary;
+}
+
 EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& reconstruct,
                           const SceneProgress& progress) {
   const std::unique_ptr<Dataset> dataset = Dataset::Open(options.dataset, options.data);
-  EvalSummary summary;
-  summary.dataset = options.dataset;
-  summary.method = options.method;
+  const nlohmann::json settings = RunSettings(options);
   const fs::path out = options.out_dir.empty()
                            ? fs::path()
                            : fs::path(options.out_dir) / DatasetName(options.dataset);
+  const int total = static_cast<int>(dataset->scenes().size());
+  const std::vector<int> indices = ShardScenes(total, options.shard);
   if (!out.empty()) {
     std::error_code ec;
     fs::create_directories(out / "scenes", ec);
     if (ec) Fail("cannot create ", (out / "scenes").string(), ": ", ec.message());
+    const nlohmann::json run = {
+        {"dataset", DatasetName(options.dataset)},
+        {"method", options.method},
+        {"settings", settings},
+        {"shard", std::to_string(options.shard.index) + "/" + std::to_string(options.shard.count)},
+        {"scenes", dataset->scenes()}};
+    WriteFileAtomic((out / "run.json").string(), io::DumpJsonWithInfinity(run) + "\n");
   }
-  const int total = static_cast<int>(dataset->scenes().size());
-  for (int i = 0; i < total; ++i) {
+  std::vector<SceneResult> results;
+  std::ostringstream timings;
+  timings << "scene,status,seconds,resident_mb\n";
+  const int count = static_cast<int>(indices.size());
+  for (int k = 0; k < count; ++k) {
+    const int i = indices[k];
     const std::string& name = dataset->scenes()[i];
-    if (progress) progress(i, total, name, nullptr);
+    const fs::path file = out.empty() ? fs::path() : out / "scenes" / SceneFileName(name);
+    if (progress) progress(k, count, name, nullptr);
+    std::string rerun_reason;
+    if (options.resume && !file.empty() && fs::exists(file)) {
+      std::optional<SceneResult> done =
+          ParseSceneRecord(ReadFile(file.string()), options.dataset, name, settings, &rerun_reason);
+      if (done) {
+        done->resumed = true;
+        results.push_back(*done);
+        timings << name << ",skipped (done),," << Fixed(CurrentResidentMemoryMb(), 1) << "\n";
+        WriteFileAtomic((out / "timings.csv").string(), timings.str());
+        if (progress) progress(k + 1, count, name, &results.back());
+        continue;
+      }
+    }
     const auto start = std::chrono::steady_clock::now();
     SceneResult r;
     int views = 0;
@@ -263,16 +445,23 @@ EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& recon
     }
     r.scene = name;
     r.views = views;
-    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (r.ok) ++summary.succeeded;
-    summary.scenes.push_back(r);
+    // The tables are built from what the file holds, so that a fresh, a resumed and a merged run
+    // give the same bytes.
+    const std::string record = SceneRecordJson(options.dataset, r, settings);
+    SceneResult stored = SceneFromJson(options.dataset, io::ParseJsonWithInfinity(record, ""));
+    stored.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stored.rerun_reason = rerun_reason;
+    results.push_back(stored);
     if (!out.empty()) {
-      WriteFileAtomic((out / "scenes" / (SafeName(name) + ".json")).string(),
-                      io::DumpJsonWithInfinity(SceneJson(options.dataset, r)) + "\n");
+      WriteFileAtomic(file.string(), record);
+      timings << name << ",run," << Fixed(stored.seconds, 3) << ","
+              << Fixed(CurrentResidentMemoryMb(), 1) << "\n";
+      WriteFileAtomic((out / "timings.csv").string(), timings.str());
     }
-    if (progress) progress(i + 1, total, name, &summary.scenes.back());
+    if (progress) progress(k + 1, count, name, &results.back());
   }
-  Summarise(&summary);
+  EvalSummary summary = Summarize(options.dataset, options.method, std::move(results));
   if (!out.empty()) WriteSummary(summary, options.out_dir);
   return summary;
 }
@@ -311,12 +500,12 @@ std::string FormatTable(const EvalSummary& s) {
 std::string ResultsCsv(const EvalSummary& s) {
   const bool depth = IsDepthBenchmark(s.dataset);
   std::ostringstream c;
-  c << "scene,views,seconds,"
+  c << "scene,views,"
     << (depth ? "absrel,inliers103,scale,pixels" : TableMetricsCsvHeader() + ",icp_fitness")
     << ",status\n";
   c.precision(9);
   for (const SceneResult& r : s.scenes) {
-    c << r.scene << "," << r.views << "," << r.seconds;
+    c << r.scene << "," << r.views;
     if (!r.ok) {
       c << (depth ? ",,,," : ",,,,,,,,,,,");
       std::string e = r.error;

@@ -8,6 +8,7 @@
 
 #include "test3r/eval/datasets_testing.h"
 #include "test3r/eval/model_eval.h"
+#include "test3r/io/json.h"
 #include "test3r/model/weights.h"
 #include "test3r/recon/reconstruct.h"
 #include "test3r/synth/synth.h"
@@ -245,6 +246,128 @@ TEST(Runner, EndToEndWithASmallRandomModel) {
   EXPECT_NE(table.find("Synthetic (2/2 scenes)"), std::string::npos) << table;
   EXPECT_NE(table.find("random "), std::string::npos) << table;
   EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 5) << table;
+}
+
+TEST(Runner, ParseShardAcceptsKOverNOnly) {
+  const Shard s = ParseShard("1/3");
+  EXPECT_EQ(s.index, 1);
+  EXPECT_EQ(s.count, 3);
+  EXPECT_EQ(ShardScenes(7, s), (std::vector<int>{1, 4}));
+  EXPECT_EQ(ShardScenes(7, ParseShard("0/1")).size(), 7u);
+  EXPECT_TRUE(ShardScenes(2, ParseShard("5/8")).empty());
+  for (const char* bad :
+       {"3/2", "2/2", "0/0", "x/2", "-1/2", "1/", "/2", "1/2x", " 1/2", "1", ""}) {
+    try {
+      ParseShard(bad);
+      ADD_FAILURE() << bad;
+    } catch (const OptionError& e) {
+      EXPECT_EQ(e.option(), "shard");
+      EXPECT_NE(std::string(e.what()).find(std::string("shard ") + bad + ":"), std::string::npos)
+          << e.what();
+    }
+  }
+}
+
+TEST(Runner, SceneRecordsReadBackExactlyAndRefuseOtherRuns) {
+  SceneResult r;
+  r.scene = "chess/seq-03";
+  r.ok = true;
+  r.views = 3;
+  r.reconstruction.acc = 0.1 + 1e-17;
+  r.reconstruction.nc_med = std::nan("");
+  r.reconstruction.icp_transform[3] = 1.0 / 3;
+  r.reconstruction.gt_points = 12345;
+  const nlohmann::json settings = {{"method", "m"}, {"align.niter", 300}};
+  const std::string text = SceneRecordJson(DatasetKind::kSevenScenes, r, settings);
+  std::string why;
+  const auto back =
+      ParseSceneRecord(text, DatasetKind::kSevenScenes, "chess/seq-03", settings, &why);
+  ASSERT_TRUE(back) << why;
+  EXPECT_EQ(back->reconstruction.acc, r.reconstruction.acc);
+  EXPECT_TRUE(std::isnan(back->reconstruction.nc_med));
+  EXPECT_EQ(back->reconstruction.icp_transform, r.reconstruction.icp_transform);
+  EXPECT_EQ(back->reconstruction.gt_points, 12345u);
+  EXPECT_EQ(text.find("seconds"), std::string::npos);
+  EXPECT_FALSE(ParseSceneRecord(text, DatasetKind::kSevenScenes, "chess/seq-03",
+                                {{"method", "m"}, {"align.niter", 30}}, &why));
+  EXPECT_EQ(why, "from other settings (align.niter)");
+  EXPECT_FALSE(ParseSceneRecord(text, DatasetKind::kSevenScenes, "fire/seq-03", settings, &why));
+  EXPECT_EQ(why, "the result of another scene");
+  EXPECT_FALSE(ParseSceneRecord(text, DatasetKind::kNrgbd, "chess/seq-03", settings, &why));
+  EXPECT_FALSE(ParseSceneRecord(text.substr(0, text.size() / 2), DatasetKind::kSevenScenes,
+                                "chess/seq-03", settings, &why));
+  EXPECT_NE(why.find("incomplete or not JSON"), std::string::npos) << why;
+  nlohmann::json j = io::ParseJsonWithInfinity(text, "");
+  j.erase("comp_med");
+  EXPECT_FALSE(ParseSceneRecord(io::DumpJsonWithInfinity(j), DatasetKind::kSevenScenes,
+                                "chess/seq-03", settings, &why));
+  EXPECT_NE(why.find("comp_med"), std::string::npos) << why;
+}
+
+// Resume keeps complete files as they are (bytes and mtime) and re-runs missing, corrupt or
+// other-settings ones; the tables are those of the first run.
+TEST(Runner, ResumeReadsCompleteScenesAndRerunsTheOthers) {
+  at::set_num_threads(1);  // Open3D's multi-threaded ICP is not bit-reproducible
+  TempDir d;
+  EvalOptions o;
+  o.dataset = DatasetKind::kSynthetic;
+  o.data.root = WriteSynthetic(d.path + "/data");
+  o.data.size = 64;
+  o.data.patch_size = 16;
+  o.out_dir = d.path + "/out";
+  o.method = "stub";
+  const std::unique_ptr<Dataset> dataset = Dataset::Open(o.dataset, o.data);
+  const GroundTruthStub stub(*dataset);
+  int calls = 0;
+  const ReconstructFn counted = [&](std::vector<image::Image>, const SceneContext& ctx) {
+    ++calls;
+    return stub(ctx);
+  };
+  RunEvaluation(o, counted);
+  EXPECT_EQ(calls, 2);
+  const std::string dir = o.out_dir + "/synthetic/";
+  auto tables = [&] {
+    return ReadFile(dir + "summary.json") + ReadFile(dir + "results.csv") +
+           ReadFile(dir + "table.txt");
+  };
+  const std::string first_tables = tables();
+  const std::string kept = dir + "scenes/scene_000_seq-01.json",
+                    redo = dir + "scenes/scene_001_seq-01.json";
+  const std::string kept_bytes = ReadFile(kept);
+  const auto kept_time = fs::last_write_time(kept);
+  const std::string redo_bytes = ReadFile(redo);
+
+  o.resume = true;
+  WriteFileAtomic(redo, redo_bytes.substr(0, 100));  // as if cut off
+  std::vector<std::string> log;
+  const EvalSummary s =
+      RunEvaluation(o, counted, [&](int, int, const std::string& scene, const SceneResult* r) {
+        if (r) log.push_back(scene + (r->resumed ? " skipped" : " run") + " " + r->rerun_reason);
+      });
+  EXPECT_EQ(calls, 3);
+  ASSERT_EQ(log.size(), 2u);
+  EXPECT_EQ(log[0], "scene_000/seq-01 skipped ");
+  EXPECT_NE(log[1].find("scene_001/seq-01 run incomplete or not JSON"), std::string::npos)
+      << log[1];
+  EXPECT_EQ(ReadFile(kept), kept_bytes);
+  EXPECT_EQ(fs::last_write_time(kept), kept_time);
+  EXPECT_EQ(ReadFile(redo), redo_bytes);
+  EXPECT_EQ(tables(), first_tables);
+  EXPECT_NE(ReadFile(dir + "timings.csv").find("scene_000/seq-01,skipped (done),,"),
+            std::string::npos);
+
+  fs::remove(redo);
+  RunEvaluation(o, counted);
+  EXPECT_EQ(calls, 4);
+  EXPECT_EQ(tables(), first_tables);
+
+  o.settings["model"] = "another";
+  log.clear();
+  RunEvaluation(o, counted, [&](int, int, const std::string& scene, const SceneResult* r) {
+    if (r) log.push_back(scene + " " + r->rerun_reason);
+  });
+  EXPECT_EQ(calls, 6);
+  EXPECT_EQ(log[0], "scene_000/seq-01 from other settings (model)");
 }
 
 }  // namespace

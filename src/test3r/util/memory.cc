@@ -1,6 +1,7 @@
 #include "test3r/util/memory.h"
 
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <fstream>
 #include <mutex>
@@ -31,6 +32,14 @@ double PeakResidentMemoryMb() {
   rusage usage{};  // no /proc: the lifetime peak
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_maxrss / 1024.0;
+}
+
+double CurrentResidentMemoryMb() {
+  std::ifstream statm("/proc/self/statm");
+  long long size_pages = 0, resident_pages = 0;
+  if (!(statm >> size_pages >> resident_pages)) return 0;
+  return static_cast<double>(resident_pages) * static_cast<double>(sysconf(_SC_PAGESIZE)) /
+         (1024.0 * 1024.0);
 }
 
 void ResetPeakResidentMemory() { std::ofstream("/proc/self/clear_refs") << "5"; }

@@ -1,6 +1,7 @@
 #pragma once
 
-// Process memory: the glibc allocator setting for tensor loops, and peak resident memory.
+// Process memory: the glibc allocator setting for tensor loops, and current and peak resident
+// memory.
 
 namespace test3r {
 
@@ -13,6 +14,8 @@ void TuneMallocForTensorLoops();
 // Peak resident set size of this process in MB (VmHWM), since the start or the last
 // ResetPeakResidentMemory.
 double PeakResidentMemoryMb();
+// Current resident set size of this process in MB (/proc/self/statm); 0 where unsupported.
+double CurrentResidentMemoryMb();
 // Starts a new peak measurement (Linux: writes 5 to /proc/self/clear_refs); no-op where
 // unsupported.
 void ResetPeakResidentMemory();
