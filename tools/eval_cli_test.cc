@@ -1,10 +1,15 @@
 // The synth / metrics / eval subcommands through the real binary.
 
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <torch/torch.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <thread>
 
 #include "cli_testing.h"
 #include "test3r/io/json.h"
@@ -26,6 +31,31 @@ class CliTest : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
   std::string dir_;
 };
+
+// `test3r ARGS` in the background, its output to `log`.
+pid_t StartCli(const std::string& args, const std::string& log) {
+  const std::string command = "exec " + CliPath() + " " + args + " >" + log + " 2>&1";
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+int WaitCli(pid_t pid) {
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string Tables(const std::string& dir) {
+  std::string all;
+  for (const char* f : {"summary.json", "results.csv", "table.txt"}) {
+    all += std::string(f) + ":\n" + ReadFile(dir + "/synthetic/" + f);
+  }
+  return all;
+}
 
 io::PointCloud Cloud(const at::Tensor& t) {
   const at::Tensor c = t.to(torch::kFloat32).contiguous();
@@ -125,6 +155,84 @@ TEST_F(CliTest, EvalWithTestTimeTrainingSavesAndReloadsPrompts) {
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find("--load-prompts " + dir_ + "/nowhere: not a directory"), std::string::npos)
       << r.err;
+}
+
+// Tiny scenes and one thread: Open3D's multi-threaded ICP differs in the last bits from run to run.
+std::string SynthAndEvalArgs(const std::string& dir, int scenes) {
+  const CliResult r = RunCli("synth --out " + dir + "/data --scenes " + std::to_string(scenes) +
+                             " --views 3 --seed 4 --width 64 --height 48");
+  EXPECT_EQ(r.rc, 0) << r.err;
+  return "eval --dataset synthetic --root " + dir + "/data --random-init " + SmallConfig() +
+         " --size 64 --niter 5 --focal 55 --threads 1 --method tiny ";
+}
+
+TEST_F(CliTest, EvalResumedAfterSigkillGivesTheTablesOfAnUninterruptedRun) {
+  TEST3R_REQUIRE_CLI();
+  const std::string eval = SynthAndEvalArgs(dir_, 4);
+  const CliResult whole = RunCli(eval + "--out " + dir_ + "/whole");
+  ASSERT_EQ(whole.rc, 0) << whole.err;
+
+  const std::string first = dir_ + "/cut/synthetic/scenes/scene_000_seq-01.json";
+  const pid_t pid = StartCli(eval + "--out " + dir_ + "/cut", dir_ + "/cut.log");
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (!fs::exists(first) && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  kill(pid, SIGKILL);
+  EXPECT_EQ(WaitCli(pid), -1) << ReadFile(dir_ + "/cut.log");
+  ASSERT_TRUE(fs::exists(first));
+  EXPECT_FALSE(fs::exists(dir_ + "/cut/synthetic/summary.json"));  // killed before the end
+  for (const auto& e : fs::recursive_directory_iterator(dir_ + "/cut"))
+    EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << e.path();
+  const std::string first_bytes = ReadFile(first);
+  const auto first_time = fs::last_write_time(first);
+
+  const CliResult resumed = RunCli(eval + "--out " + dir_ + "/cut --resume");
+  ASSERT_EQ(resumed.rc, 0) << resumed.err;
+  EXPECT_NE(resumed.err.find("scene_000/seq-01: skipped (done)"), std::string::npos) << resumed.err;
+  EXPECT_EQ(ReadFile(first), first_bytes);
+  EXPECT_EQ(fs::last_write_time(first), first_time);
+  EXPECT_EQ(Tables(dir_ + "/cut"), Tables(dir_ + "/whole"));
+  EXPECT_NE(ReadFile(dir_ + "/cut/synthetic/timings.csv").find("skipped (done)"),
+            std::string::npos);
+}
+
+TEST_F(CliTest, EvalShardsInTwoProcessesMergeIntoTheWholeRun) {
+  TEST3R_REQUIRE_CLI();
+  const std::string eval = SynthAndEvalArgs(dir_, 3);
+  const pid_t a = StartCli(eval + "--shard 0/2 --out " + dir_ + "/a", dir_ + "/a.log");
+  const pid_t b = StartCli(eval + "--shard 1/2 --out " + dir_ + "/b", dir_ + "/b.log");
+  const CliResult whole = RunCli(eval + "--out " + dir_ + "/whole");
+  ASSERT_EQ(whole.rc, 0) << whole.err;
+  ASSERT_EQ(WaitCli(a), 0) << ReadFile(dir_ + "/a.log");
+  ASSERT_EQ(WaitCli(b), 0) << ReadFile(dir_ + "/b.log");
+  EXPECT_NE(ReadFile(dir_ + "/a.log").find("Synthetic (2/2 scenes)"), std::string::npos);
+  const CliResult merged = RunCli("eval-merge " + dir_ + "/merged " + dir_ + "/a " + dir_ + "/b");
+  ASSERT_EQ(merged.rc, 0) << merged.err;
+  EXPECT_NE(merged.out.find("Synthetic (3/3 scenes)"), std::string::npos) << merged.out;
+  EXPECT_EQ(Tables(dir_ + "/merged"), Tables(dir_ + "/whole"));
+}
+
+TEST_F(CliTest, BadShardsAndMergeRefusalsAreOneLineErrors) {
+  TEST3R_REQUIRE_CLI();
+  const std::string eval = SynthAndEvalArgs(dir_, 2);
+  for (const std::string shard : {"3/2", "0/0", "x/2", "-1/2", "1/"}) {
+    const CliResult r = RunCli(eval + "--out " + dir_ + "/bad --shard=" + shard);
+    ExpectOneLineError(r, "--shard " + shard + ": ");
+    EXPECT_FALSE(fs::exists(dir_ + "/bad"));
+  }
+  ASSERT_EQ(RunCli(eval + "--shard 0/2 --out " + dir_ + "/a").rc, 0);
+  std::string other = eval;
+  other.replace(other.find("--niter 5"), 9, "--niter 6");
+  ASSERT_EQ(RunCli(other + "--shard 1/2 --out " + dir_ + "/b").rc, 0);
+  ExpectOneLineError(RunCli("eval-merge " + dir_ + "/m " + dir_ + "/a"),
+                     "scene scene_001/seq-01 is in none of the 1 shard dirs");
+  ExpectOneLineError(RunCli("eval-merge " + dir_ + "/m " + dir_ + "/a " + dir_ + "/a"),
+                     dir_ + "/a: scene scene_000/seq-01 is also in " + dir_ + "/a");
+  ExpectOneLineError(RunCli("eval-merge " + dir_ + "/m " + dir_ + "/a " + dir_ + "/b"),
+                     dir_ + "/b: other settings than " + dir_ + "/a (align.niter)");
+  ExpectOneLineError(RunCli("eval-merge " + dir_ + "/m " + dir_ + "/a " + dir_ + "/none"),
+                     dir_ + "/none: not a directory");
+  EXPECT_FALSE(fs::exists(dir_ + "/m"));
 }
 
 }  // namespace
