@@ -41,6 +41,7 @@ std::string MethodLabel(const ModelSource& s) {
 void RunEval(EvalArgs& a) {
   eval::EvalOptions& o = a.options;
   o.dataset = eval::ParseDatasetKind(a.dataset);
+  o.shard = eval::ParseShard(a.shard);
   if (o.data.max_views < 0) Fail("--max-views ", o.data.max_views, ": must be >= 0");
   if (!(o.reconstruction.icp_threshold > 0))
     Fail("--icp-threshold ", o.reconstruction.icp_threshold, ": must be > 0");
@@ -52,7 +53,6 @@ void RunEval(EvalArgs& a) {
     std::cout << "Test3R: lr " << t.lr << ", " << t.epochs << " epoch(s)\n";
   }
   if (o.method.empty()) o.method = MethodLabel(a.source);
-  o.shard = eval::ParseShard(a.shard);
   o.settings["model"] = a.source.weights.empty() ? "random-init " + a.source.random_init +
                                                        " seed " + std::to_string(a.source.seed)
                                                  : a.source.weights;
