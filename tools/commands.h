@@ -16,6 +16,7 @@ void RegisterBenchScene(CLI::App& app);
 void RegisterSynth(CLI::App& app);
 void RegisterMetrics(CLI::App& app);
 void RegisterEval(CLI::App& app);
+void RegisterEvalMerge(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 void RegisterView(CLI::App& app);
@@ -24,7 +25,7 @@ inline void RegisterCommands(CLI::App& app) {
   for (auto* add :
        {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages, RegisterTune,
         RegisterReconstruct, RegisterAlign, RegisterBenchScene, RegisterSynth, RegisterMetrics,
-        RegisterEval, RegisterTrain, RegisterDemo, RegisterView})
+        RegisterEval, RegisterEvalMerge, RegisterTrain, RegisterDemo, RegisterView})
     add(app);
 }
 
