@@ -246,11 +246,25 @@ ReconstructionMetrics EvaluateReconstruction(const std::vector<Point3>& pred,
   return m;
 }
 
-DepthMetrics EvaluateDepth(const std::vector<float>& pred, const std::vector<float>& gt,
-                           const std::vector<uint8_t>& evaluated, const DepthOptions& options) {
+namespace {
+
+struct AlignedDepthErrors {
+  double absrel = 0;                  // a fraction
+  std::vector<double> inlier_shares;  // per threshold, fractions
+  double scale = 1;
+  size_t pixels = 0;
+};
+
+// EvaluateDepth's core, shared with EvaluateViewDepth: the evaluated pixels, the optional median
+// alignment, clipping, AbsRel and the share of inliers below each threshold.
+AlignedDepthErrors AlignAndCompareDepth(const std::vector<float>& pred,
+                                        const std::vector<float>& gt,
+                                        const std::vector<uint8_t>& evaluated,
+                                        bool median_alignment, double clip_min, double clip_max,
+                                        const std::vector<double>& thresholds) {
   const size_t n = gt.size();
   if (pred.size() != n || (!evaluated.empty() && evaluated.size() != n)) {
-    Fail("EvaluateDepth: ", pred.size(), " predicted depths, ", n, " ground-truth depths, ",
+    Fail("depth evaluation: ", pred.size(), " predicted depths, ", n, " ground-truth depths, ",
          evaluated.size(), " mask values");
   }
   std::vector<size_t> pixels;
@@ -259,14 +273,15 @@ DepthMetrics EvaluateDepth(const std::vector<float>& pred, const std::vector<flo
       pixels.push_back(i);
     }
   }
-  DepthMetrics m;
-  m.pixels = pixels.size();
+  AlignedDepthErrors e;
+  e.pixels = pixels.size();
   if (pixels.empty()) {
-    m.absrel = m.inlier_ratio = m.scale = kNaN;
-    return m;
+    e.absrel = e.scale = kNaN;
+    e.inlier_shares.assign(thresholds.size(), kNaN);
+    return e;
   }
   double scale = 1;
-  if (options.median_alignment) {
+  if (median_alignment) {
     std::vector<double> g, p;
     for (size_t i : pixels) {
       g.push_back(gt[i]);
@@ -275,28 +290,77 @@ DepthMetrics EvaluateDepth(const std::vector<float>& pred, const std::vector<flo
     scale = Median(std::move(g)) / Median(std::move(p));
     if (!std::isfinite(scale)) scale = kNaN;  // RobustMVD then leaves the prediction unscaled
   }
-  m.scale = scale;
-  const double t = options.inlier_threshold;
-  double rel_sum = 0, inliers = 0;
+  e.scale = scale;
+  double rel_sum = 0;
+  std::vector<double> inliers(thresholds.size(), 0);
   for (size_t i : pixels) {
     double d = pred[i];
     if (std::isfinite(scale)) d *= scale;
-    if (!std::isnan(d)) d = std::clamp(d, options.clip_min, options.clip_max);
+    if (!std::isnan(d)) d = std::clamp(d, clip_min, clip_max);
     const double g = gt[i];
     // RobustMVD's nan_to_num conventions: a non-finite error counts 0, a non-finite ratio as an
     // outlier.
     const double rel = std::abs(d - g) / g;
     if (std::isfinite(rel)) rel_sum += rel;
     double r1 = g / d, r2 = d / g;
-    if (!std::isfinite(r1)) r1 = t + 1;
+    if (!std::isfinite(r1)) r1 = std::numeric_limits<double>::max();
     if (!std::isfinite(r2)) r2 = 0;
     const double max_rel = std::max(r1, r2);
-    if (max_rel > 0 && max_rel < t) inliers += 1;
+    for (size_t t = 0; t < thresholds.size(); ++t) {
+      if (max_rel > 0 && max_rel < thresholds[t]) inliers[t] += 1;
+    }
   }
   const double count = static_cast<double>(pixels.size());
-  m.absrel = 100.0 * rel_sum / count;
-  m.inlier_ratio = 100.0 * inliers / count;
+  e.absrel = rel_sum / count;
+  for (double& v : inliers) v /= count;
+  e.inlier_shares = std::move(inliers);
+  return e;
+}
+
+}  // namespace
+
+DepthMetrics EvaluateDepth(const std::vector<float>& pred, const std::vector<float>& gt,
+                           const std::vector<uint8_t>& evaluated, const DepthOptions& options) {
+  const AlignedDepthErrors e =
+      AlignAndCompareDepth(pred, gt, evaluated, options.median_alignment, options.clip_min,
+                           options.clip_max, {options.inlier_threshold});
+  DepthMetrics m;
+  m.absrel = 100.0 * e.absrel;
+  m.inlier_ratio = 100.0 * e.inlier_shares[0];
+  m.scale = e.scale;
+  m.pixels = e.pixels;
   return m;
+}
+
+const std::array<const char*, ViewDepthMetrics::kNumMetrics> ViewDepthMetrics::kNames = {
+    "depth_abs_rel", "depth_delta_1_25", "depth_tau_1_03"};
+
+ViewDepthMetrics EvaluateViewDepth(const std::vector<float>& pred, const std::vector<float>& gt) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const AlignedDepthErrors e =
+      AlignAndCompareDepth(pred, gt, {}, /*median_alignment=*/true, -kInf, kInf, {1.25, 1.03});
+  ViewDepthMetrics m;
+  m.abs_rel = e.absrel;
+  m.delta_1_25 = e.inlier_shares[0];
+  m.tau_1_03 = e.inlier_shares[1];
+  m.pixels = e.pixels;
+  return m;
+}
+
+ViewDepthMetrics MeanViewDepth(const std::vector<ViewDepthMetrics>& views) {
+  ViewDepthMetrics mean;
+  std::array<double*, ViewDepthMetrics::kNumMetrics> sums = {&mean.abs_rel, &mean.delta_1_25,
+                                                             &mean.tau_1_03};
+  std::array<int, ViewDepthMetrics::kNumMetrics> counts = {};
+  for (const ViewDepthMetrics& v : views) {
+    const auto values = v.Values();
+    for (size_t k = 0; k < values.size(); ++k) {
+      if (std::isfinite(values[k])) *sums[k] += values[k], ++counts[k];
+    }
+    mean.pixels += v.pixels;
+  }
+  for (size_t k = 0; k < sums.size(); ++k) *sums[k] = counts[k] > 0 ? *sums[k] / counts[k] : kNaN;
+  return mean;
 }
 
 }  // namespace test3r::eval

@@ -11,6 +11,11 @@
 //
 // Multi-view depth (Table 2; RobustMVD's MultiViewDepthEvaluation with alignment "median"):
 // AbsRel and the inlier ratio at 1.03, in percent (EvaluateDepth).
+//
+// Per-view depth of a 3D reconstruction (beside Table 1's metrics, which a prediction collapsed
+// into a small blob inside the ground truth can score well on): each view's depth median-scaled
+// to its ground truth, then AbsRel, delta < 1.25 and tau = delta < 1.03 as fractions
+// (EvaluateViewDepth), averaged over views and scenes.
 
 #include <array>
 #include <cstddef>
@@ -119,5 +124,29 @@ struct DepthMetrics {
 DepthMetrics EvaluateDepth(const std::vector<float>& pred, const std::vector<float>& gt,
                            const std::vector<uint8_t>& evaluated = {},
                            const DepthOptions& options = {});
+
+// ---- per-view depth of a 3D reconstruction ----
+
+struct ViewDepthMetrics {
+  double abs_rel = 0;     // mean |pred - gt| / gt, a fraction (not percent)
+  double delta_1_25 = 0;  // share of pixels with max(pred / gt, gt / pred) < 1.25
+  double tau_1_03 = 0;    // the same below 1.03 (Table 2's inlier ratio, as a fraction)
+  size_t pixels = 0;      // valid ground-truth pixels
+
+  // Their names in the scene / summary JSON and results.csv, in this order.
+  static constexpr size_t kNumMetrics = 3;
+  static const std::array<const char*, kNumMetrics> kNames;
+  std::array<double, kNumMetrics> Values() const { return {abs_rel, delta_1_25, tau_1_03}; }
+};
+
+// One view: pred *= median(gt) / median(pred) over the valid ground-truth pixels (gt > 0 and
+// finite), no clipping, then the metrics over those pixels (EvaluateDepth's conventions for
+// non-finite values). All NaN when no pixel is valid. A constant prediction scores what a
+// constant depth equal to the ground truth's median does: the "no skill" reference.
+ViewDepthMetrics EvaluateViewDepth(const std::vector<float>& pred, const std::vector<float>& gt);
+
+// The mean of each metric over the views (or scenes) where it is finite (NaN when none is);
+// pixels is the total.
+ViewDepthMetrics MeanViewDepth(const std::vector<ViewDepthMetrics>& views);
 
 }  // namespace test3r::eval

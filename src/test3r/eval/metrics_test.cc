@@ -4,6 +4,8 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <limits>
+#include <string>
 
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
@@ -230,6 +232,64 @@ TEST(DepthMetrics, HandComputedValues) {
   const DepthMetrics none = EvaluateDepth({1}, {0});
   EXPECT_TRUE(std::isnan(none.absrel) && std::isnan(none.inlier_ratio));
   EXPECT_THROW(EvaluateDepth({1, 2}, {1}), Error);
+}
+
+TEST(ViewDepthMetrics, AScaledCopyOfTheGroundTruthIsPerfectAndInvalidPixelsAreIgnored) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<float> gt = {1, 2, 4, 8, 0, nan, -1};
+  const std::vector<float> pred = {2.5f, 5, 10, 20, 1000, 3, 7};  // the last three are not scored
+  const ViewDepthMetrics m = EvaluateViewDepth(pred, gt);
+  EXPECT_NEAR(m.abs_rel, 0, 1e-7);
+  EXPECT_DOUBLE_EQ(m.delta_1_25, 1);
+  EXPECT_DOUBLE_EQ(m.tau_1_03, 1);
+  EXPECT_EQ(m.pixels, 4u);
+}
+
+TEST(ViewDepthMetrics, HandComputedValues) {
+  // Medians (2 + 4) / 2 = 3 and (4.1 + 7.9) / 2 = 6: aligned 1, 2.05, 3.95, 9.2 -> rel 0, 0.025,
+  // 0.0125, 0.15 -> 0.046875; max ratios 1, 1.025, 1.0127, 1.15: all < 1.25, three < 1.03.
+  ViewDepthMetrics m = EvaluateViewDepth({2, 4.1f, 7.9f, 18.4f, 3}, {1, 2, 4, 8, 0});
+  EXPECT_NEAR(m.abs_rel, 0.046875, 1e-6);
+  EXPECT_DOUBLE_EQ(m.delta_1_25, 1);
+  EXPECT_DOUBLE_EQ(m.tau_1_03, 0.75);
+  // Equal medians (scale 1), one pixel twice too far: rel 1 there, an outlier for both.
+  m = EvaluateViewDepth({1, 2, 4, 16}, {1, 2, 4, 8});
+  EXPECT_NEAR(m.abs_rel, 0.25, 1e-7);
+  EXPECT_DOUBLE_EQ(m.delta_1_25, 0.75);
+  EXPECT_DOUBLE_EQ(m.tau_1_03, 0.75);
+  // No clipping (unlike Table 2's [0.1, 100]): a tiny aligned depth counts its full error.
+  m = EvaluateViewDepth({0.001f, 1, 1}, {1, 1, 1});
+  EXPECT_NEAR(m.abs_rel, 0.999 / 3, 1e-6);
+}
+
+TEST(ViewDepthMetrics, AConstantPredictionScoresTheGroundTruthMedian) {
+  // Whatever the constant, it is scaled to the median 2.4: rel 0.2, 0.0909, 0, 0.25, 0.52 ->
+  // 0.2121818; max ratios 1.2, 1.0909, 1, 1.333, 2.083 -> delta 3/5, tau 1/5.
+  const std::vector<float> gt = {2, 2.2f, 2.4f, 3.2f, 5};
+  for (float c : {0.5f, 2.4f, 70.0f}) {
+    const ViewDepthMetrics m = EvaluateViewDepth(std::vector<float>(gt.size(), c), gt);
+    EXPECT_NEAR(m.abs_rel, (0.2 + 0.2 / 2.2 + 0 + 0.25 + 0.52) / 5, 1e-6) << c;
+    EXPECT_DOUBLE_EQ(m.delta_1_25, 0.6) << c;
+    EXPECT_DOUBLE_EQ(m.tau_1_03, 0.2) << c;
+  }
+}
+
+TEST(ViewDepthMetrics, NoValidPixelIsNaNAndTheMeanSkipsIt) {
+  const ViewDepthMetrics none = EvaluateViewDepth({1, 2}, {0, 0});
+  EXPECT_TRUE(std::isnan(none.abs_rel) && std::isnan(none.delta_1_25) && std::isnan(none.tau_1_03));
+  EXPECT_EQ(none.pixels, 0u);
+  EXPECT_THROW(EvaluateViewDepth({1, 2}, {1}), Error);
+
+  ViewDepthMetrics a, b;
+  a.abs_rel = 0.1, a.delta_1_25 = 0.9, a.tau_1_03 = 0.5, a.pixels = 10;
+  b.abs_rel = 0.3, b.delta_1_25 = 0.7, b.tau_1_03 = 0.1, b.pixels = 20;
+  const ViewDepthMetrics mean = MeanViewDepth({a, none, b});
+  EXPECT_NEAR(mean.abs_rel, 0.2, 1e-12);
+  EXPECT_NEAR(mean.delta_1_25, 0.8, 1e-12);
+  EXPECT_NEAR(mean.tau_1_03, 0.3, 1e-12);
+  EXPECT_EQ(mean.pixels, 30u);
+  EXPECT_TRUE(std::isnan(MeanViewDepth({none}).abs_rel));
+  EXPECT_EQ(std::string(ViewDepthMetrics::kNames[0]), "depth_abs_rel");
 }
 
 }  // namespace

@@ -34,6 +34,25 @@ std::string TableMetricsCsvHeader() {
   return header;
 }
 
+// depth_abs_rel, ... for the prediction and constant_depth_abs_rel, ... for the reference.
+nlohmann::json ViewDepthJson(const ViewDepthMetrics& predicted, const ViewDepthMetrics& constant) {
+  nlohmann::json j;
+  const auto p = predicted.Values(), c = constant.Values();
+  for (size_t k = 0; k < p.size(); ++k) {
+    j[ViewDepthMetrics::kNames[k]] = p[k];
+    j[std::string("constant_") + ViewDepthMetrics::kNames[k]] = c[k];
+  }
+  return j;
+}
+
+std::string ViewDepthCsvHeader() {
+  std::string header;
+  for (const char* prefix : {"", "constant_"}) {
+    for (const char* name : ViewDepthMetrics::kNames) header += "," + std::string(prefix) + name;
+  }
+  return header;
+}
+
 at::Tensor Cpu(const at::Tensor& t) { return t.detach().to(at::kCPU, at::kFloat).contiguous(); }
 
 Pose PoseOf(const at::Tensor& t4x4) {
@@ -58,6 +77,38 @@ std::string SafeName(const std::string& scene) {
   return s;
 }
 
+std::vector<float> DepthValues(const cv::Mat& depth) {
+  std::vector<float> v;
+  v.reserve(depth.total());
+  for (int y = 0; y < depth.rows; ++y) {
+    const float* row = depth.ptr<float>(y);
+    v.insert(v.end(), row, row + depth.cols);
+  }
+  return v;
+}
+
+// View i's predicted depth at the ground truth's pixels: the scene's depth map, or, for
+// reconstruction functions that give none, z of its world points (pts, [H, W, 3] float on the
+// CPU) in its predicted camera.
+std::vector<float> PredictedDepth(const align::Scene& pred, size_t i, const at::Tensor& pts,
+                                  const cv::Mat& gt_depth) {
+  if (i < pred.depthmaps.size() && pred.depthmaps[i].defined()) {
+    const at::Tensor d = Cpu(pred.depthmaps[i]);
+    if (d.dim() != 2 || d.size(0) != gt_depth.rows || d.size(1) != gt_depth.cols) {
+      Fail("view ", i, ": predicted depth ", d.sizes(), " for a ", gt_depth.cols, "x",
+           gt_depth.rows, " ground truth");
+    }
+    return std::vector<float>(d.data_ptr<float>(), d.data_ptr<float>() + d.numel());
+  }
+  const Pose to_cam = Inverse(PoseOf(pred.poses_c2w[i]));
+  const float* p = pts.data_ptr<float>();
+  std::vector<float> z(pts.numel() / 3);
+  for (size_t k = 0; k < z.size(); ++k) {
+    z[k] = static_cast<float>(Transform(to_cam, {p[3 * k], p[3 * k + 1], p[3 * k + 2]})[2]);
+  }
+  return z;
+}
+
 SceneResult ScoreReconstruction(const EvalScene& truth, const align::Scene& pred,
                                 const EvalOptions& options) {
   const size_t n = truth.images.size();
@@ -68,6 +119,7 @@ SceneResult ScoreReconstruction(const EvalScene& truth, const align::Scene& pred
   const Pose to_gt_cam1 = Inverse(truth.poses[0]);
   std::vector<float> pred_cam1, gt_cam1, world;
   std::vector<uint8_t> valid, view_valid;
+  std::vector<ViewDepthMetrics> view_depths, constant_depths;
   for (size_t i = 0; i < n; ++i) {
     const cv::Mat& depth = truth.depths[i];
     const at::Tensor pts = Cpu(pred.pts3d[i]);
@@ -87,10 +139,17 @@ SceneResult ScoreReconstruction(const EvalScene& truth, const align::Scene& pred
       for (int c = 0; c < 3; ++c) gt_cam1.push_back(static_cast<float>(q[c]));
     }
     valid.insert(valid.end(), view_valid.begin(), view_valid.end());
+
+    const std::vector<float> gt_depth = DepthValues(depth);
+    view_depths.push_back(EvaluateViewDepth(PredictedDepth(pred, i, pts, depth), gt_depth));
+    // Any constant is median-scaled to the ground truth's median.
+    constant_depths.push_back(EvaluateViewDepth(std::vector<float>(gt_depth.size(), 1), gt_depth));
   }
   const NormalizedClouds clouds = NormalizeScaleShift(pred_cam1, gt_cam1, valid, truth.poses[0]);
   SceneResult r;
   r.reconstruction = EvaluateReconstruction(clouds.pred, clouds.gt, options.reconstruction);
+  r.view_depth = MeanViewDepth(view_depths);
+  r.constant_depth = MeanViewDepth(constant_depths);
   return r;
 }
 
@@ -161,6 +220,7 @@ nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
   } else {
     const ReconstructionMetrics& m = r.reconstruction;
     j.update(TableMetricsJson(m));
+    j.update(ViewDepthJson(r.view_depth, r.constant_depth));
     j.update({{"icp_fitness", m.icp_fitness},
               {"icp_inlier_rmse", m.icp_inlier_rmse},
               {"icp_transformation", m.icp_transform},
@@ -211,6 +271,14 @@ void Summarise(EvalSummary* s) {
   }
   const double n = s->succeeded > 0 ? s->succeeded : std::nan("");
   for (double* v : m.TableMetrics()) *v /= n;
+  std::vector<ViewDepthMetrics> view_depths, constant_depths;
+  for (const SceneResult& r : s->scenes) {
+    if (!r.ok) continue;
+    view_depths.push_back(r.view_depth);
+    constant_depths.push_back(r.constant_depth);
+  }
+  s->view_depth = MeanViewDepth(view_depths);
+  s->constant_depth = MeanViewDepth(constant_depths);
   s->depth = DepthMetrics();
   s->depth.absrel = rel_n > 0 ? rel / rel_n : std::nan("");
   s->depth.inlier_ratio = tau_n > 0 ? tau / tau_n : std::nan("");
@@ -279,20 +347,27 @@ EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& recon
 
 std::string FormatTable(const EvalSummary& s) {
   const bool depth = IsDepthBenchmark(s.dataset);
-  const size_t w0 = std::max<size_t>(12, s.method.size() + 2);
+  // Table 1 has a "constant depth" row.
+  const size_t w0 = std::max<size_t>(depth ? 12 : 16, s.method.size() + 2);
   const int w = 8;
   std::ostringstream t;
   const std::string count =
       " (" + std::to_string(s.succeeded) + "/" + std::to_string(s.scenes.size()) + " scenes)";
   if (!depth) {
     const ReconstructionMetrics& m = s.reconstruction;
+    auto depth_cells = [&](const ViewDepthMetrics& d) {
+      return Cell(d.abs_rel, 3, w) + Cell(d.delta_1_25, 3, w) + Cell(d.tau_1_03, 3, 0);
+    };
     t << "3D reconstruction (Table 1 layout)\n"
       << Pad("", w0) << TableName(s.dataset) << count << "\n"
-      << Pad("", w0) << Pad("Acc", 2 * w) << Pad("Comp", 2 * w) << "NC\n"
+      << Pad("", w0) << Pad("Acc", 2 * w) << Pad("Comp", 2 * w) << Pad("NC", 2 * w)
+      << "Depth (median-scaled per view)\n"
       << Pad("Method", w0) << Pad("Mean", w) << Pad("Med.", w) << Pad("Mean", w) << Pad("Med.", w)
-      << Pad("Mean", w) << "Med.\n"
+      << Pad("Mean", w) << Pad("Med.", w) << Pad("AbsRel", w) << Pad("d<1.25", w) << "d<1.03\n"
       << Pad(s.method, w0) << Cell(m.acc, 3, w) << Cell(m.acc_med, 3, w) << Cell(m.comp, 3, w)
-      << Cell(m.comp_med, 3, w) << Cell(m.nc, 3, w) << Cell(m.nc_med, 3, 0) << "\n";
+      << Cell(m.comp_med, 3, w) << Cell(m.nc, 3, w) << Cell(m.nc_med, 3, w)
+      << depth_cells(s.view_depth) << "\n"
+      << Pad("constant depth", w0) << Pad("-", 6 * w) << depth_cells(s.constant_depth) << "\n";
   } else {
     const DepthMetrics& m = s.depth;
     // One dataset per run: its average over datasets is itself.
@@ -312,13 +387,14 @@ std::string ResultsCsv(const EvalSummary& s) {
   const bool depth = IsDepthBenchmark(s.dataset);
   std::ostringstream c;
   c << "scene,views,seconds,"
-    << (depth ? "absrel,inliers103,scale,pixels" : TableMetricsCsvHeader() + ",icp_fitness")
+    << (depth ? "absrel,inliers103,scale,pixels"
+              : TableMetricsCsvHeader() + ",icp_fitness" + ViewDepthCsvHeader())
     << ",status\n";
   c.precision(9);
   for (const SceneResult& r : s.scenes) {
     c << r.scene << "," << r.views << "," << r.seconds;
     if (!r.ok) {
-      c << (depth ? ",,,," : ",,,,,,,,,,,");
+      c << (depth ? ",,,," : ",,,,,,,,,,,,,,,,,");
       std::string e = r.error;
       for (char& ch : e) {
         if (ch == '"') ch = '\'';
@@ -333,6 +409,9 @@ std::string ResultsCsv(const EvalSummary& s) {
       const ReconstructionMetrics& m = r.reconstruction;
       for (double v : m.TableMetrics()) c << "," << v;
       c << "," << m.icp_fitness;
+      for (const ViewDepthMetrics* d : {&r.view_depth, &r.constant_depth}) {
+        for (double v : d->Values()) c << "," << v;
+      }
     }
     c << ",ok\n";
   }
@@ -354,6 +433,7 @@ void WriteSummary(const EvalSummary& s, const std::string& out_dir) {
     j.update({{"absrel", s.depth.absrel}, {"inliers103", s.depth.inlier_ratio}});
   } else {
     j.update(TableMetricsJson(s.reconstruction));
+    j.update(ViewDepthJson(s.view_depth, s.constant_depth));
   }
   WriteFileAtomic((out / "summary.json").string(), io::DumpJsonWithInfinity(j) + "\n");
 }

@@ -47,7 +47,10 @@ struct SceneResult {
   int views = 0;
   double seconds = 0;                    // load + reconstruction + scoring
   ReconstructionMetrics reconstruction;  // Table 1 datasets
-  DepthMetrics depth;                    // Table 2 datasets
+  // Table 1 datasets: each view's predicted depth against its ground truth (EvaluateViewDepth),
+  // averaged over the views; and the same for a constant depth per view, the "no skill" reference.
+  ViewDepthMetrics view_depth, constant_depth;
+  DepthMetrics depth;  // Table 2 datasets
 };
 
 struct EvalSummary {
@@ -58,10 +61,13 @@ struct EvalSummary {
   // Means over the scenes that succeeded (the official scripts average per scene; NaN values of
   // the depth metrics are skipped like pandas' mean).
   ReconstructionMetrics reconstruction;
+  ViewDepthMetrics view_depth, constant_depth;
   DepthMetrics depth;
 };
 
-// Scores one reconstruction: Table 1 (NormalizeScaleShift + EvaluateReconstruction) or Table 2
+// Scores one reconstruction: Table 1 (NormalizeScaleShift + EvaluateReconstruction, and each
+// view's depth, align::Scene::depthmaps or else z of pts3d in the view's predicted camera, by
+// EvaluateViewDepth against the view's ground-truth depth) or Table 2
 // (the key view's depth, z in its own camera, mapped onto the original-resolution ground truth by
 // nearest neighbour, then EvaluateDepth; ground-truth pixels outside the network's crop are left
 // out). Error when the scene does not match the ground truth's views or sizes.
@@ -75,7 +81,8 @@ using SceneProgress =
 EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& reconstruct,
                           const SceneProgress& progress = {});
 
-// The paper's table layout for the summary: Table 1 (Acc / Comp / NC, mean and median) or
+// The paper's table layout for the summary: Table 1 (Acc / Comp / NC, mean and median, then the
+// per-view depth metrics, and a "constant depth" row with the reference's depth metrics) or
 // Table 2 (rel and tau per dataset, then their average).
 std::string FormatTable(const EvalSummary& summary);
 // results.csv: one row per scene (failed scenes keep their error).

@@ -126,26 +126,65 @@ TEST(Runner, PerfectReconstructionScoresZeroAndAFailingSceneIsReported) {
   EXPECT_GT(m.nc, 0.999);
   EXPECT_EQ(s.scenes[1].error, "stub failure on purpose");
   EXPECT_DOUBLE_EQ(s.reconstruction.acc, m.acc);  // the mean over the scenes that succeeded
+  // The depth maps are the ground truth times 0.37: per-view median scaling undoes it.
+  const ViewDepthMetrics& depth = s.scenes[0].view_depth;
+  EXPECT_LT(depth.abs_rel, 1e-6);
+  EXPECT_DOUBLE_EQ(depth.delta_1_25, 1);
+  EXPECT_DOUBLE_EQ(depth.tau_1_03, 1);
+  EXPECT_EQ(depth.pixels, 3u * 128 * 96);
+  EXPECT_DOUBLE_EQ(s.view_depth.abs_rel, depth.abs_rel);
+  // A constant depth has no skill: it cannot score like the ground truth.
+  const ViewDepthMetrics& constant = s.scenes[0].constant_depth;
+  EXPECT_GT(constant.abs_rel, 0.01);
+  EXPECT_LT(constant.delta_1_25, 1);
+  EXPECT_DOUBLE_EQ(s.constant_depth.abs_rel, constant.abs_rel);
 
   const std::string table = FormatTable(s);
   EXPECT_NE(table.find("Synthetic (1/2 scenes)"), std::string::npos) << table;
-  EXPECT_NE(table.find("Method      Mean    Med.    Mean    Med.    Mean    Med."),
+  EXPECT_NE(table.find("Method          Mean    Med.    Mean    Med.    Mean    Med.    AbsRel  "
+                       "d<1.25  d<1.03"),
             std::string::npos)
       << table;
-  EXPECT_NE(table.find("stub        0.000   0.000   0.000   0.000   1.000   1.000"),
+  EXPECT_NE(table.find("stub            0.000   0.000   0.000   0.000   1.000   1.000   0.000   "
+                       "1.000   1.000"),
             std::string::npos)
+      << table;
+  // The reference row leaves the six Table-1 columns empty.
+  EXPECT_NE(table.find("constant depth  -" + std::string(47, ' ') + "0."), std::string::npos)
       << table;
   EXPECT_NE(table.find("failed: scene_001/seq-01: stub failure on purpose"), std::string::npos);
   const std::string csv = ReadFile(o.out_dir + "/synthetic/results.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
-  EXPECT_NE(csv.find("scene_001/seq-01,3,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("icp_fitness,depth_abs_rel,depth_delta_1_25,depth_tau_1_03,"
+                     "constant_depth_abs_rel,constant_depth_delta_1_25,constant_depth_tau_1_03,"
+                     "status\n"),
+            std::string::npos)
+      << csv;
+  const std::string failed_row = csv.substr(csv.find("scene_001/seq-01,3,"));
+  EXPECT_EQ(std::count(failed_row.begin(), failed_row.end(), ','),
+            std::count(csv.begin(), csv.begin() + csv.find('\n'), ','))
+      << csv;
   EXPECT_NE(csv.find("\"failed: stub failure on purpose\""), std::string::npos) << csv;
-  EXPECT_TRUE(fs::exists(o.out_dir + "/synthetic/scenes/scene_000_seq-01.json"));
+  EXPECT_NE(ReadFile(o.out_dir + "/synthetic/scenes/scene_000_seq-01.json")
+                .find("\"constant_depth_delta_1_25\""),
+            std::string::npos);
   EXPECT_NE(ReadFile(o.out_dir + "/synthetic/scenes/scene_001_seq-01.json").find("\"ok\": false"),
             std::string::npos);
   EXPECT_TRUE(fs::exists(o.out_dir + "/synthetic/table.txt"));
-  EXPECT_NE(ReadFile(o.out_dir + "/synthetic/summary.json").find("\"succeeded\": 1"),
-            std::string::npos);
+  const std::string summary = ReadFile(o.out_dir + "/synthetic/summary.json");
+  EXPECT_NE(summary.find("\"succeeded\": 1"), std::string::npos);
+  for (const char* key : {"\"nc_med\"", "\"depth_abs_rel\"", "\"depth_delta_1_25\"",
+                          "\"depth_tau_1_03\"", "\"constant_depth_abs_rel\""}) {
+    EXPECT_NE(summary.find(key), std::string::npos) << key << summary;
+  }
+
+  // Without depth maps, each view's depth is z of its points in its predicted camera.
+  align::Scene no_depthmaps = stub({DatasetKind::kSynthetic, "", 0, 2});
+  no_depthmaps.depthmaps.clear();
+  const SceneResult from_points =
+      ScoreScene(o.dataset, dataset->Load(0), no_depthmaps, EvalOptions());
+  EXPECT_LT(from_points.view_depth.abs_rel, 1e-5);
+  EXPECT_DOUBLE_EQ(from_points.view_depth.delta_1_25, 1);
 }
 
 TEST(Runner, DepthBenchmarkAlignsTheKeyViewByTheMedian) {
@@ -210,6 +249,9 @@ TEST(Runner, ScoreSceneRejectsMismatchedReconstructions) {
   pred.pts3d = {torch::zeros({4, 4, 3}), torch::zeros({4, 5, 3})};
   pred.poses_c2w = torch::eye(4).repeat({2, 1, 1});
   EXPECT_THROW(ScoreScene(DatasetKind::kSevenScenes, truth, pred, EvalOptions()), Error);
+  pred.pts3d = {torch::zeros({4, 4, 3}), torch::zeros({4, 4, 3})};
+  pred.depthmaps = {torch::ones({4, 4}), torch::ones({4, 5})};
+  EXPECT_THROW(ScoreScene(DatasetKind::kSevenScenes, truth, pred, EvalOptions()), Error);
 }
 
 // The real pipeline (network + alignment) end to end on two tiny synthetic scenes with a small
@@ -240,11 +282,12 @@ TEST(Runner, EndToEndWithASmallRandomModel) {
     EXPECT_TRUE(std::isfinite(r.reconstruction.acc) && r.reconstruction.acc > 0);
     EXPECT_TRUE(r.reconstruction.nc >= 0 && r.reconstruction.nc <= 1);
     EXPECT_EQ(r.reconstruction.gt_points, 3u * 128 * 96);
+    EXPECT_TRUE(r.view_depth.abs_rel >= 0 && r.view_depth.delta_1_25 <= 1) << r.view_depth.abs_rel;
   }
   const std::string table = FormatTable(s);
   EXPECT_NE(table.find("Synthetic (2/2 scenes)"), std::string::npos) << table;
   EXPECT_NE(table.find("random "), std::string::npos) << table;
-  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 5) << table;
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 6) << table;
 }
 
 }  // namespace
