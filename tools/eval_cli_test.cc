@@ -91,6 +91,10 @@ TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
   EXPECT_NE(r.err.find("frame-000001.pose.txt"), std::string::npos) << r.err;
   EXPECT_NE(r.out.find("failed: scene_000/seq-01"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("tiny "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("AbsRel  d<1.25  d<1.03"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("constant depth"), std::string::npos) << r.out;
+  EXPECT_NE(ReadFile(dir_ + "/out/synthetic/summary.json").find("\"depth_delta_1_25\""),
+            std::string::npos);
   EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/results.csv"));
   EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/scenes/scene_001_seq-01.json"));
 

@@ -48,6 +48,8 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   EXPECT_NE(r.out.find("Acc"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("DUSt3R + Test3R "), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("DUSt3R + Test3R-S"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("AbsRel   d<1.25"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("constant depth"), std::string::npos) << r.out;
   for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
                         "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb"})
     EXPECT_TRUE(fs::exists(dir + "/demo/" + f)) << f;

@@ -80,6 +80,8 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
     run.ok = score.ok;
     run.error = score.error;
     run.metrics = score.reconstruction;
+    run.depth = score.view_depth;
+    if (run.ok) result.constant_depth = score.constant_depth;  // the same for every run
     if (run.ok) {
       exporter::ExportOptions exports;
       exports.colmap = false;
@@ -94,20 +96,27 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
 std::string FormatDemoTable(const DemoResult& result) {
   std::ostringstream t;
   t << std::left << std::setw(18) << "method" << std::right;
-  for (const char* c : {"Acc", "Acc-med", "Comp", "Comp-med", "NC", "NC-med"})
+  for (const char* c : {"Acc", "Acc-med", "Comp", "Comp-med", "NC", "NC-med", "AbsRel", "d<1.25"})
     t << std::setw(9) << c;
-  t << "\n";
+  t << "\n" << std::fixed << std::setprecision(4);
   for (const DemoRun& run : result.runs) {
     if (!run.ok) {
       t << run.label << "  (failed)\n";
       continue;
     }
     const eval::ReconstructionMetrics& m = run.metrics;
-    t << std::left << std::setw(18) << run.label << std::right << std::fixed
-      << std::setprecision(4);
-    for (double v : {m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med}) t << std::setw(9) << v;
+    t << std::left << std::setw(18) << run.label << std::right;
+    for (double v : {m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med, run.depth.abs_rel,
+                     run.depth.delta_1_25})
+      t << std::setw(9) << v;
     t << "\n";
   }
+  // A constant depth has no point cloud to score: only its depth columns.
+  t << std::left << std::setw(18) << "constant depth" << std::right;
+  for (int k = 0; k < 6; ++k) t << std::setw(9) << "-";
+  for (double v : {result.constant_depth.abs_rel, result.constant_depth.delta_1_25})
+    t << std::setw(9) << v;
+  t << "\n";
   return t.str();
 }
 

@@ -37,11 +37,15 @@ struct DemoRun {
   bool ok = false;
   std::string error;  // when !ok
   eval::ReconstructionMetrics metrics;
+  // Each view's median-scaled depth against the ground truth.
+  eval::ViewDepthMetrics depth;
   double seconds = 0;  // Test3R + inference + alignment
 };
 
 struct DemoResult {
   synth::SynthOptions scene;
+  // What a constant depth per view scores (the "no skill" reference; NaN until a run is scored).
+  eval::ViewDepthMetrics constant_depth = eval::MeanViewDepth({});
   std::string scene_dir;
   std::vector<DemoRun> runs;
 };
@@ -55,7 +59,8 @@ struct DemoHooks {
 
 DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHooks& hooks = {});
 
-// The metric table: one row per run (Acc, Acc-med, Comp, Comp-med, NC, NC-med).
+// The metric table: one row per run (Acc, Acc-med, Comp, Comp-med, NC, NC-med, then depth AbsRel
+// and delta < 1.25), then a "constant depth" row with the reference's depth metrics.
 std::string FormatDemoTable(const DemoResult& result);
 
 }  // namespace test3r::demo
