@@ -70,7 +70,10 @@ struct SceneResult {
   bool resumed = false;      // read from the scene's file of an earlier run, not re-run
   std::string rerun_reason;  // with resume: why the earlier file was not used ("" if none)
   ReconstructionMetrics reconstruction;  // Table 1 datasets
-  DepthMetrics depth;                    // Table 2 datasets
+  // Table 1 datasets: each view's predicted depth against its ground truth (EvaluateViewDepth),
+  // averaged over the views; and the same for a constant depth per view, the "no skill" reference.
+  ViewDepthMetrics view_depth, constant_depth;
+  DepthMetrics depth;  // Table 2 datasets
 };
 
 struct EvalSummary {
@@ -81,10 +84,13 @@ struct EvalSummary {
   // Means over the scenes that succeeded (the official scripts average per scene; NaN values of
   // the depth metrics are skipped like pandas' mean).
   ReconstructionMetrics reconstruction;
+  ViewDepthMetrics view_depth, constant_depth;
   DepthMetrics depth;
 };
 
-// Scores one reconstruction: Table 1 (NormalizeScaleShift + EvaluateReconstruction) or Table 2
+// Scores one reconstruction: Table 1 (NormalizeScaleShift + EvaluateReconstruction, and each
+// view's depth, align::Scene::depthmaps or else z of pts3d in the view's predicted camera, by
+// EvaluateViewDepth against the view's ground-truth depth) or Table 2
 // (the key view's depth, z in its own camera, mapped onto the original-resolution ground truth by
 // nearest neighbour, then EvaluateDepth; ground-truth pixels outside the network's crop are left
 // out). Error when the scene does not match the ground truth's views or sizes.
@@ -121,7 +127,8 @@ std::optional<SceneResult> ParseSceneRecord(const std::string& text, DatasetKind
 // The summary of these results (means over the scenes that succeeded), in their order.
 EvalSummary Summarize(DatasetKind kind, const std::string& method, std::vector<SceneResult> scenes);
 
-// The paper's table layout for the summary: Table 1 (Acc / Comp / NC, mean and median) or
+// The paper's table layout for the summary: Table 1 (Acc / Comp / NC, mean and median, then the
+// per-view depth metrics, and a "constant depth" row with the reference's depth metrics) or
 // Table 2 (rel and tau per dataset, then their average).
 std::string FormatTable(const EvalSummary& summary);
 // results.csv: one row per scene (failed scenes keep their error). Nothing in the tables depends on
