@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "cli_testing.h"
 #include "test3r/io/npy.h"
@@ -66,6 +67,18 @@ TEST_F(CliWeights, WrongDtype) {
   bytes.replace(pos, 5, "\"I32\"");
   Overwrite(bytes);
   ExpectOneLineError(RunCli("inspect --weights " + dir_), "unsupported dtype \"I32\"");
+}
+
+// One Inf in a checkpoint is refused where it is read, naming the tensor and the index, instead
+// of giving NaN pointmaps and cameras.
+TEST_F(CliWeights, NonFiniteWeightsNameTheTensorAndIndex) {
+  auto file = test3r::io::LoadSafetensors(weights());
+  std::map<std::string, at::Tensor> tensors(file.tensors.begin(), file.tensors.end());
+  for (auto& [k, v] : tensors) v = v.clone();
+  tensors["enc_norm.weight"][3] = std::numeric_limits<float>::infinity();
+  test3r::io::SaveSafetensors(weights(), tensors);
+  ExpectOneLineError(RunCli("inspect --weights " + dir_),
+                     weights() + ": tensor enc_norm.weight: non-finite value inf at index [3]");
 }
 
 TEST_F(CliWeights, ShapeOffsetMismatch) {

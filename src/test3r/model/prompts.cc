@@ -4,6 +4,7 @@
 
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 
 namespace test3r::model {
 
@@ -52,6 +53,7 @@ Prompts LoadPrompts(const std::string& path, int64_t depth, int64_t dim) {
     Fail(path, ": ", e.what());
   }
   const at::Tensor& t = p.tokens;
+  CheckFinite(t, path + ": tensor prompts");
   const int64_t layers = p.variant == PromptVariant::kDeep ? depth : 1;
   if (t.dim() != 3 || t.size(0) != layers || t.size(2) != dim) {
     Fail(path, ": prompts of shape ", t.sizes(), " do not fit this encoder (", ToString(p.variant),

@@ -12,6 +12,7 @@
 #include "test3r/io/python_literal.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 #include "test3r/util/fs.h"
 
 namespace fs = std::filesystem;
@@ -156,6 +157,7 @@ Dust3r BuildModel(const Checkpoint& ck) {
   std::map<std::string, at::Tensor> tensors;
   std::vector<std::string> conflicting;
   for (const auto& [name, t] : ck.tensors) {
+    CheckFinite(t, ck.weights_path + ": tensor " + name);
     std::smatch m;
     std::string canonical = name;
     if (std::regex_match(name, m, kLayerRnAlias)) {

@@ -9,6 +9,7 @@
 
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 
 namespace test3r::recon {
 
@@ -155,6 +156,9 @@ PairsFile LoadPairs(const std::string& path) {
     if (shapes[image] != hw)
       Fail(path, ": image ", image, " is ", Str(shapes[image]), " in one pair and ", Str(hw),
            " in edge ", e);
+    const std::string edge = path + ": edge " + std::to_string(e) + " " + what;
+    CheckFinite(pts, edge + " pts3d");
+    CheckPositive(conf, edge + " conf");
   };
   for (int64_t e = 0; e < num_edges; ++e) {
     const auto [i, j] = out.predictions.edges[e];

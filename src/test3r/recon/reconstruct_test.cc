@@ -260,6 +260,28 @@ TEST(PairsFile, RoundTripsSameAndMixedSizes) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("bad.safetensors"), std::string::npos) << e.what();
   }
+  // NaN points and non-positive confidences name the file, the edge and the first bad index.
+  align::PairPredictions nan = s.predictions;
+  nan.pts3d_j[1] = nan.pts3d_j[1].clone();
+  nan.pts3d_j[1][2][3][1] = std::nanf("");
+  SavePairs(dir + "/nan.safetensors", nan);
+  try {
+    LoadPairs(dir + "/nan.safetensors");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), dir + "/nan.safetensors: edge 1 view 2 pts3d: non-finite " +
+                                         "value nan at index [2, 3, 1]");
+  }
+  align::PairPredictions negative = s.predictions;
+  negative.conf_i[0] = -negative.conf_i[0];
+  SavePairs(dir + "/negative.safetensors", negative);
+  try {
+    LoadPairs(dir + "/negative.safetensors");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("edge 0 view 1 conf: value -"), std::string::npos)
+        << e.what();
+  }
   io::SaveSafetensors(dir + "/empty.safetensors", {{"x", torch::zeros({1})}});
   EXPECT_THROW(LoadPairs(dir + "/empty.safetensors"), Error);
   fs::remove_all(dir);
