@@ -45,6 +45,8 @@ nlohmann::json ViewDepthJson(const ViewDepthMetrics& predicted, const ViewDepthM
     j[ViewDepthMetrics::kNames[k]] = p[k];
     j[std::string("constant_") + ViewDepthMetrics::kNames[k]] = c[k];
   }
+  j["depth_pixels"] = predicted.pixels;
+  j["constant_depth_pixels"] = constant.pixels;
   return j;
 }
 
@@ -262,6 +264,7 @@ SceneResult SceneFromJson(DatasetKind kind, const nlohmann::json& j) {
       double* values[] = {&metrics->abs_rel, &metrics->delta_1_25, &metrics->tau_1_03};
       for (size_t k = 0; k < ViewDepthMetrics::kNumMetrics; ++k)
         *values[k] = j.at(prefix + std::string(ViewDepthMetrics::kNames[k])).get<double>();
+      metrics->pixels = j.at(prefix + std::string("depth_pixels")).get<size_t>();
     }
   }
   return r;
