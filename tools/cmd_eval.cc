@@ -113,6 +113,8 @@ void RunEval(EvalArgs& a) {
   std::cout << eval::FormatTable(r.summary) << "wrote "
             << (fs::path(o.out_dir) / a.dataset).string()
             << "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
+  if (!r.summary.scenes.empty() && r.summary.succeeded == 0)
+    Fail("eval: all ", r.summary.scenes.size(), " scenes failed (their errors are in results.csv)");
 }
 
 }  // namespace

@@ -128,6 +128,15 @@ TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
   EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/results.csv"));
   EXPECT_TRUE(fs::exists(dir_ + "/out/synthetic/scenes/scene_001_seq-01.json"));
 
+  // Every scene failing is a failed run, with its table and records still written.
+  fs::remove(data + "/scene_001/seq-01/frame-000001.pose.txt");
+  r = RunCli("eval --dataset synthetic --root " + data + " --random-init " + source +
+             "/configs/small_random.json --size 128 --niter 5 --threads 2 --out " + dir_ +
+             "/out_failed");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("eval: all 2 scenes failed"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(dir_ + "/out_failed/synthetic/results.csv"));
+
   r = RunCli("eval --dataset nope --root " + data + " --random-init " + source +
              "/configs/small_random.json --out " + dir_ + "/out");
   EXPECT_NE(r.rc, 0);

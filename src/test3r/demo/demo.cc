@@ -185,13 +185,17 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
   if (options.viewer && !pages.empty()) {
     viewer::ComparisonPage page;
     for (size_t k = 0; k < pages.size(); ++k) page.scenes.push_back({page_names[k], &pages[k]});
-    page.metrics.columns = {"method", "Acc", "Acc-med", "Comp", "Comp-med", "NC", "NC-med"};
+    page.metrics.columns = {"method", "Acc",    "Acc-med", "Comp",  "Comp-med",
+                            "NC",     "NC-med", "AbsRel",  "d<1.25"};
     for (const DemoRun& run : result.runs) {
       if (!run.ok) continue;
       const eval::ReconstructionMetrics& m = run.metrics;
-      page.metrics.rows.push_back(
-          {run.label, m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med});
+      page.metrics.rows.push_back({run.label, m.acc, m.acc_med, m.comp, m.comp_med, m.nc, m.nc_med,
+                                   run.depth.abs_rel, run.depth.delta_1_25});
     }
+    const eval::ViewDepthMetrics& c = result.constant_depth;
+    page.metrics.rows.push_back(
+        {"constant depth", "-", "-", "-", "-", "-", "-", c.abs_rel, c.delta_1_25});
     page.ground_truth = truth_cloud;
     viewer::ViewerOptions view;
     view.max_points = options.viewer_points;
