@@ -51,6 +51,8 @@ cv::Mat ResizeLongEdge(const cv::Mat& rgb, int long_edge, const std::string& wha
 
 // Upstream load_images' square-crop mode (model::InputSize::kSquareCropSize).
 constexpr int kSquareCropSize = 224;
+// The largest resized image before the crop (4096 x 4096; the long-side modes stay under 2048^2).
+constexpr double kMaxResizedPixels = 4096.0 * 4096.0;
 
 Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
                  const std::string& what) {
@@ -70,6 +72,13 @@ Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
     // The short side becomes 224: long side round(224 * max(W/H, H/W)).
     const double aspect =
         std::max(static_cast<double>(width1) / height1, static_cast<double>(height1) / width1);
+    // A thin strip (a 321-byte 1x60000 PNG) would need a 224 x 13.4M intermediate: refused
+    // before allocating, like every size the tool accepts.
+    if (size * size * aspect > kMaxResizedPixels) {
+      Fail("cannot preprocess ", what, " (", width1, "x", height1, "): its aspect ratio needs a ",
+           size, "x", static_cast<int64_t>(RoundHalfEven(size * aspect)),
+           " intermediate for the square crop (at most ", kMaxResizedPixels, " pixels)");
+    }
     resized = ResizeLongEdge(rgb, static_cast<int>(RoundHalfEven(size * aspect)), what);
   } else {
     resized = ResizeLongEdge(rgb, size, what);

@@ -242,6 +242,14 @@ TEST(Preprocess, RejectsBadArguments) {
               PreprocessRgb(RandomRgb(4000, 4, 10), {512, 16});
             }).find("empty"),
             std::string::npos);
+  // A thin strip in the square-crop mode is refused before the huge intermediate is allocated.
+  const std::string strip = ErrorMessage([&] {
+    PreprocessRgb(RandomRgb(1, 60000, 11), {224, 16});
+  });
+  EXPECT_NE(strip.find("(1x60000): its aspect ratio needs a 224x13440000 intermediate"),
+            std::string::npos)
+      << strip;
+  EXPECT_NO_THROW(PreprocessRgb(RandomRgb(20, 300, 12), {224, 16}));
 }
 
 // ---------------------------------------------------------------------------------------------
