@@ -102,6 +102,13 @@ export function flattenInfo(value, prefix = '', rows = []) {
   return rows;
 }
 
+// A metric table cell: three decimals keep the columns aligned and narrow.
+export function formatMetric(value) {
+  if (typeof value !== 'number') return formatValue(value);
+  if (!Number.isFinite(value)) return String(value);
+  return Math.abs(value) >= 1000 ? value.toExponential(2) : value.toFixed(3);
+}
+
 export function formatValue(value) {
   if (typeof value === 'number') {
     if (Number.isInteger(value)) return String(value);

@@ -4,7 +4,7 @@
 // look down -z with y up, hence the flips below.
 import * as THREE from 'three';
 import {OrbitControls} from 'three/addons/controls/OrbitControls.js';
-import {ThresholdScale, countAbove, decodeCloud, decodeScene, flattenInfo, formatValue} from 'test3r/data.js';
+import {ThresholdScale, countAbove, decodeCloud, decodeScene, flattenInfo, formatMetric, formatValue} from 'test3r/data.js';
 
 const SLIDER_STEPS = 1000;
 const BACKGROUND = 0x15171c;
@@ -528,7 +528,7 @@ class App {
       const table = element('table', {id: 'metrics-table'},
         element('thead', {}, element('tr', {}, ...m.columns.map((c) => element('th', {}, c)))),
         element('tbody', {}, ...m.rows.map((row) =>
-          element('tr', {}, ...row.map((c) => element('td', {}, formatValue(c)))))));
+          element('tr', {}, ...row.map((c) => element('td', {}, formatMetric(c)))))));
       $('metrics').append(element('h2', {}, 'Metrics'), table);
     }
     const info = $('run-info');
