@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <nlohmann/json.hpp>
 
 #include "cli_testing.h"
 #include "test3r/io/npy.h"
@@ -116,6 +117,24 @@ TEST_F(CliWeights, GarbageConfig) {
 
 TEST(Cli, MissingWeights) {
   ExpectOneLineError(RunCli("inspect --weights /no/such/model"), "/no/such/model");
+}
+
+// The bench --json contract (issue 12): one JSON object on stdout with these keys.
+TEST(Cli, BenchJsonHasTheContractKeys) {
+  TEST3R_REQUIRE_CLI();
+  const CliResult r = RunCli("bench --random-init " + SmallConfig() +
+                             " --size 64 --iters 1 --ttt --prompt-length 2 --threads 1 --json");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  for (const char* key :
+       {"pair_seconds", "ttt_step_seconds", "naive_ttt_step_seconds", "matmul_gflops_fp32",
+        "matmul_gflops_bf16", "pair_peak_rss_mb", "ttt_peak_rss_mb"}) {
+    ASSERT_TRUE(j.contains(key)) << key;
+    EXPECT_GT(j.at(key).get<double>(), 0) << key;
+  }
+  EXPECT_EQ(j.at("dtype"), "fp32");
+  EXPECT_FALSE(j.at("cpu").at("model").get<std::string>().empty());
+  EXPECT_TRUE(j.at("cpu").contains("flags"));
 }
 
 class CliInfer : public ::testing::Test {

@@ -1,7 +1,6 @@
 // test3r bench: the network stages of one pair (GFLOP/s against the machine's matrix rate), or one
 // Test3R step against the official code's schedule.
 
-#include <iomanip>
 #include <iostream>
 #include <memory>
 
@@ -19,27 +18,15 @@ struct BenchArgs {
   int iters = 3;
   bool ttt = false;
   int64_t prompt_length = 32;
+  bool json = false;
 };
 
 void RunBench(const BenchArgs& a) {
   model::Dust3r net = MakeModel(a.source, a.runtime);
-  const model::ModelConfig& c = net->config();
-  const model::InputSize input = c.Input(a.size);
-  const int64_t W = input.size, H = input.LandscapeHeight();
-  if (a.ttt) {
-    std::cout << "Test3R step (deep prompts, Np = " << a.prompt_length << "), " << W << "x" << H
-              << ", best of " << a.iters << "\n"
-              << perf::FormatTttStep(perf::TimeTttStep(net, H, W, a.prompt_length, a.iters));
-    return;
-  }
-  const perf::PairStages t = perf::TimePair(net, H, W, a.iters);
-  const c10::Device device = model::ModelDevice(net);
-  const double peak = perf::MeasureMatmulGflops(device, model::ResolveDtype(a.runtime));
-  std::cout << "model: " << c.Summary() << "\n"
-            << "pair " << W << "x" << H << ", device " << device << ", dtype " << a.runtime.dtype
-            << ", threads " << at::get_num_threads() << ", best of " << a.iters << "\n"
-            << "sgemm 1024^3: " << std::fixed << std::setprecision(1) << peak << " GFLOP/s\n"
-            << perf::FormatPairStages(t, c, H, W, peak);
+  const model::InputSize input = net->config().Input(a.size);
+  const perf::NetworkBenchReport r = perf::RunNetworkBench(
+      net, a.runtime.dtype, {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length});
+  std::cout << (a.json ? perf::NetworkBenchJson(r) : perf::FormatNetworkBench(r, net->config()));
 }
 
 }  // namespace
@@ -57,6 +44,7 @@ void RegisterBench(CLI::App& app) {
                 "time one Test3R step (forward + backward) against the naive schedule");
   cmd->add_option("--prompt-length", args->prompt_length, "prompt tokens per layer for --ttt")
       ->capture_default_str();
+  cmd->add_flag("--json", args->json, "print one JSON object (the timings, rates, memory, CPU)");
   MapOption(*cmd, "iters", "--iters");
   cmd->callback([args] { RunBench(*args); });
 }

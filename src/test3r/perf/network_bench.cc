@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <iomanip>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <utility>
 
@@ -13,6 +14,7 @@
 #include "test3r/ttt/tuner.h"
 #include "test3r/util/error.h"
 #include "test3r/util/format.h"
+#include "test3r/util/memory.h"
 
 namespace test3r::perf {
 
@@ -64,8 +66,10 @@ double MeasureMatmulGflops(const c10::Device& device, at::ScalarType dtype) {
   const int64_t n = 1024;
   auto opts = torch::TensorOptions().device(device).dtype(dtype);
   at::Tensor a = torch::randn({n, n}, opts), b = torch::randn({n, n}, opts);
-  torch::mm(a, b);  // warm-up
-  const double s = BestSeconds(5, device, [&] { torch::mm(a, b); });
+  // The warm-up decides the repeats: bf16 without native support runs at ~1 GFLOP/s.
+  const double warm = BestSeconds(1, device, [&] { torch::mm(a, b); });
+  const double s =
+      std::min(warm, BestSeconds(warm > 0.2 ? 1 : 5, device, [&] { torch::mm(a, b); }));
   return 2.0 * n * n * n / s / 1e9;
 }
 
@@ -180,6 +184,74 @@ std::string FormatTttStep(const TttStepTimes& t) {
   row("naive (official code)", t.official);
   out << "speed-up: " << std::setprecision(2) << t.official.total() / t.test3r.total() << "x\n";
   return out.str();
+}
+
+NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
+                                   const NetworkBenchOptions& options) {
+  NetworkBenchReport r;
+  r.options = options;
+  r.dtype = dtype;
+  const c10::Device device = model::ModelDevice(net);
+  r.device = device.str();
+  r.threads = at::get_num_threads();
+  r.cpu = HostCpu();
+  r.matmul_gflops_fp32 = MeasureMatmulGflops(device, at::kFloat);
+  r.matmul_gflops_bf16 = MeasureMatmulGflops(device, at::kBFloat16);
+  ResetPeakResidentMemory();
+  r.pair = TimePair(net, options.height, options.width, options.iters);
+  r.pair_peak_rss_mb = PeakResidentMemoryMb();
+  if (options.ttt) {
+    ResetPeakResidentMemory();
+    r.ttt = TimeTttStep(net, options.height, options.width, options.prompt_length, options.iters);
+    r.ttt_peak_rss_mb = PeakResidentMemoryMb();
+  }
+  return r;
+}
+
+std::string NetworkBenchJson(const NetworkBenchReport& r) {
+  nlohmann::json j = {
+      {"height", r.options.height},
+      {"width", r.options.width},
+      {"iters", r.options.iters},
+      {"dtype", r.dtype},
+      {"device", r.device},
+      {"threads", r.threads},
+      {"pair_seconds", r.pair.total()},
+      {"pair_stages_seconds",
+       {{"encoder", r.pair.encoder}, {"decoder", r.pair.decoder}, {"heads", r.pair.heads}}},
+      {"pair_peak_rss_mb", r.pair_peak_rss_mb},
+      {"matmul_gflops_fp32", r.matmul_gflops_fp32},
+      {"matmul_gflops_bf16", r.matmul_gflops_bf16},
+      {"cpu",
+       {{"model", r.cpu.model}, {"flags", r.cpu.Flags()}, {"native_bf16", r.cpu.NativeBf16()}}}};
+  if (r.ttt) {
+    j["ttt_step_seconds"] = r.ttt->test3r.total();
+    j["naive_ttt_step_seconds"] = r.ttt->official.total();
+    j["ttt_prompt_length"] = r.options.prompt_length;
+    j["ttt_peak_rss_mb"] = r.ttt_peak_rss_mb;
+  }
+  return j.dump(2) + "\n";
+}
+
+std::string FormatNetworkBench(const NetworkBenchReport& r, const model::ModelConfig& config) {
+  const NetworkBenchOptions& o = r.options;
+  std::ostringstream s;
+  s << "model: " << config.Summary() << "\n"
+    << "cpu: " << r.cpu.model << " (" << r.cpu.Flags() << "), device " << r.device << ", threads "
+    << r.threads << "\n"
+    << std::fixed << std::setprecision(1) << "matmul 1024^3: fp32 " << r.matmul_gflops_fp32
+    << " GFLOP/s, bf16 " << r.matmul_gflops_bf16 << " GFLOP/s\n"
+    << "pair " << o.width << "x" << o.height << ", dtype " << r.dtype << ", best of " << o.iters
+    << ", peak memory " << std::setprecision(0) << r.pair_peak_rss_mb << " MB\n"
+    << std::defaultfloat
+    << FormatPairStages(r.pair, config, o.height, o.width,
+                        r.dtype == "fp32" ? r.matmul_gflops_fp32 : r.matmul_gflops_bf16);
+  if (r.ttt) {
+    s << "\nTest3R step (deep prompts, Np = " << o.prompt_length << "), peak memory " << std::fixed
+      << std::setprecision(0) << r.ttt_peak_rss_mb << " MB\n"
+      << std::defaultfloat << FormatTttStep(*r.ttt);
+  }
+  return s.str();
 }
 
 }  // namespace test3r::perf

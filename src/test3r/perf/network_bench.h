@@ -8,9 +8,11 @@
 #include <c10/core/ScalarType.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "test3r/model/dust3r.h"
+#include "test3r/util/cpu.h"
 
 namespace test3r::perf {
 
@@ -45,5 +47,34 @@ TttStepTimes TimeTttStep(model::Dust3r& net, int64_t height, int64_t width, int6
 std::string FormatPairStages(const PairStages& t, const model::ModelConfig& config, int64_t height,
                              int64_t width, double matmul_gflops);
 std::string FormatTttStep(const TttStepTimes& t);
+
+// Everything `test3r bench` measures in one run: the pair (and with `ttt` one Test3R step), each
+// with the peak resident memory it reached, and both matrix rates of the device as yardsticks.
+struct NetworkBenchOptions {
+  int64_t height = 0, width = 0;
+  int iters = 3;
+  bool ttt = false;
+  int64_t prompt_length = 32;
+};
+struct NetworkBenchReport {
+  NetworkBenchOptions options;
+  std::string dtype;  // the one the network ran in (fp32, bf16, fp16)
+  std::string device;
+  int threads = 0;
+  PairStages pair;
+  double pair_peak_rss_mb = 0;
+  std::optional<TttStepTimes> ttt;
+  double ttt_peak_rss_mb = 0;
+  double matmul_gflops_fp32 = 0, matmul_gflops_bf16 = 0;
+  CpuInfo cpu;
+};
+NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
+                                   const NetworkBenchOptions& options);
+// The `bench --json` contract: pair_seconds, ttt_step_seconds and naive_ttt_step_seconds (with
+// ttt), dtype, matmul_gflops_fp32, matmul_gflops_bf16, pair_peak_rss_mb, ttt_peak_rss_mb (with
+// ttt), cpu {model, flags, native_bf16}, and the per-stage seconds.
+std::string NetworkBenchJson(const NetworkBenchReport& report);
+// The text `test3r bench` prints: CPU and both matrix rates, then the stage tables.
+std::string FormatNetworkBench(const NetworkBenchReport& report, const model::ModelConfig& config);
 
 }  // namespace test3r::perf
