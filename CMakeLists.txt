@@ -36,6 +36,9 @@ endif()
 
 find_package(Torch REQUIRED)
 set(CMAKE_CXX_FLAGS "${CMAKE_CXX_FLAGS} ${TORCH_CXX_FLAGS}")
+if(NOT TEST3R_CORE_ONLY)
+  include(cmake/Python.cmake)  # TEST3R_PYTHON; before the libraries (position-independent code)
+endif()
 
 # ---- core: LibTorch + header-only ----
 # Each module's DEPS are the modules its library code includes (docs/design.md lists the same,
@@ -93,6 +96,11 @@ if(NOT TEST3R_CORE_ONLY)
     gtest_discover_tests(test3r_cli_tests DISCOVERY_TIMEOUT 60
                          PROPERTIES ENVIRONMENT "TEST3R_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=PASSIVE")
   endif()
+endif()
+
+# ---- the Python module: python/ calls the same library APIs as the CLI ----
+if(TEST3R_PYTHON)
+  test3r_python_module()
 endif()
 
 # docs/design.md's dependency table against the includes of every module's library code.

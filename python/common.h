@@ -1,0 +1,48 @@
+#pragma once
+
+// Shared pieces of the Python module: the model handle, numpy conversions, image inputs, and the
+// check that lets Ctrl-C stop long work. Every computation goes through the same library calls as
+// the CLI (tools/cmd_*.cc), so the numbers are the same.
+
+#include <ATen/core/Tensor.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <string>
+#include <vector>
+
+#include "test3r/image/image.h"
+#include "test3r/model/dust3r.h"
+#include "test3r/model/runtime.h"
+
+namespace test3r::python {
+
+namespace py = pybind11;
+
+// A loaded network and where it runs (test3r.Model).
+struct Model {
+  model::Dust3r net{nullptr};
+  model::RuntimeOptions runtime;
+};
+
+// A CPU copy of `t` as a numpy array of the same dtype (float32/64, uint8, bool, int64).
+py::array ToNumpy(const at::Tensor& t);
+py::list ToNumpyList(const std::vector<at::Tensor>& tensors);
+
+// Paths (str / os.PathLike) or HxWx3 uint8 RGB arrays, preprocessed for the model as the CLI does
+// (recon::LoadImages for files, image::PreprocessRgb for arrays). Needs the GIL.
+std::vector<image::Image> PrepareImages(const Model& m, const std::vector<py::object>& inputs,
+                                        int size);
+// True when every input is a path (then the CLI's own loader runs on all of them).
+bool AllPaths(const std::vector<py::object>& inputs);
+std::vector<std::string> Paths(const std::vector<py::object>& inputs);
+
+// Called from progress callbacks while the GIL is released: takes the GIL, raises
+// KeyboardInterrupt (py::error_already_set) if Ctrl-C was pressed.
+void CheckInterrupt();
+
+void RegisterModel(py::module_& m);
+void RegisterScene(py::module_& m);
+
+}  // namespace test3r::python

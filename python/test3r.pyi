@@ -1,0 +1,141 @@
+"""Type hints of the `test3r` extension module (python/*.cc)."""
+
+import os
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+PathLike = Union[str, os.PathLike]
+ImageInput = Union[PathLike, npt.NDArray[np.uint8]]  # a file, or HxWx3 uint8 RGB
+Progress = Callable[[str, int, int, float], None]  # (stage, done, total, loss)
+
+class Error(ValueError):
+    """A bad input, file or option value, with the CLI's one-line message."""
+
+class Prompts:
+    """Test3R visual prompts [L, Np, D]."""
+    @property
+    def tokens(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def variant(self) -> str: ...
+    @property
+    def order(self) -> str: ...
+    @property
+    def length(self) -> int: ...
+    @property
+    def losses(self) -> List[float]: ...
+    @property
+    def consistency_before(self) -> float: ...
+    @property
+    def consistency_after(self) -> float: ...
+    @property
+    def num_triplets(self) -> int: ...
+    def save(self, path: PathLike) -> None: ...
+    @staticmethod
+    def load(path: PathLike, model: Optional["Model"] = None) -> "Prompts": ...
+
+class Model:
+    def __init__(
+        self,
+        weights: Optional[PathLike] = None,
+        random_init: Optional[PathLike] = None,
+        seed: int = 0,
+        device: str = "cpu",
+        dtype: str = "fp32",
+        threads: Optional[int] = None,
+    ) -> None: ...
+    @property
+    def config(self) -> Dict[str, Any]: ...
+    @property
+    def num_parameters(self) -> int: ...
+    @property
+    def device(self) -> str: ...
+    @property
+    def dtype(self) -> str: ...
+    @property
+    def prompts(self) -> Optional[Prompts]: ...
+    def infer(
+        self, image1: ImageInput, image2: ImageInput, size: Optional[int] = None
+    ) -> Dict[str, npt.NDArray[np.float32]]: ...
+    def tune(
+        self,
+        images: Sequence[ImageInput],
+        shallow: bool = False,
+        lr: Optional[float] = None,
+        epochs: Optional[int] = None,
+        accum: Optional[int] = None,
+        prompt_length: Optional[int] = None,
+        max_triplets: Optional[int] = None,
+        seed: Optional[int] = None,
+        loss: str = "l1",
+        order: str = "paper",
+        distinct_sources: bool = False,
+        size: Optional[int] = None,
+        progress: Optional[Progress] = None,
+    ) -> Prompts: ...
+    def set_prompts(self, prompts: Prompts) -> None: ...
+    def clear_prompts(self) -> None: ...
+
+class Scene:
+    @property
+    def pts3d(self) -> List[npt.NDArray[np.float32]]: ...
+    @property
+    def depth(self) -> List[npt.NDArray[np.float32]]: ...
+    @property
+    def conf(self) -> List[npt.NDArray[np.float32]]: ...
+    @property
+    def masks(self) -> List[npt.NDArray[np.bool_]]: ...
+    @property
+    def rgb(self) -> List[npt.NDArray[np.uint8]]: ...
+    @property
+    def image_paths(self) -> List[str]: ...
+    @property
+    def cams_to_world(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def focals(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def principal_points(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def intrinsics(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def loss_curve(self) -> List[float]: ...
+    @property
+    def final_loss(self) -> float: ...
+    @property
+    def used_pair_viewer(self) -> bool: ...
+    @property
+    def seconds(self) -> Dict[str, float]: ...
+    @property
+    def ttt_consistency(self) -> Optional[Tuple[float, float]]: ...
+    def export(self, out_dir: PathLike, viewer: bool = True) -> List[str]: ...
+
+def reconstruct(
+    model: Model,
+    images: Union[PathLike, Sequence[ImageInput]],
+    size: Optional[int] = None,
+    scene_graph: str = "complete",
+    niter: int = 300,
+    schedule: str = "cosine",
+    lr: float = 0.01,
+    min_conf_thr: float = 3.0,
+    focal: float = 0.0,
+    batch_size: int = 8,
+    clean_depth: bool = False,
+    mask_sky: bool = False,
+    poses: Optional[PathLike] = None,
+    ttt: bool = False,
+    shallow: bool = False,
+    ttt_lr: Optional[float] = None,
+    ttt_epochs: Optional[int] = None,
+    ttt_accum: Optional[int] = None,
+    prompt_length: Optional[int] = None,
+    max_triplets: Optional[int] = None,
+    ttt_seed: Optional[int] = None,
+    ttt_loss: str = "l1",
+    prompt_order: str = "paper",
+    progress: Optional[Progress] = None,
+) -> Scene: ...
+def metrics(
+    pred_points: npt.ArrayLike, gt_points: npt.ArrayLike, icp_threshold: float = 0.1, icp: bool = True
+) -> Dict[str, Any]: ...

@@ -1,0 +1,178 @@
+"""The Python module against the CLI: same inputs, same numbers (threads and dtype pinned).
+
+Run by CTest (python_module) with PYTHONPATH=build/python and TEST3R_CLI set; skipped when the
+module was not built.
+"""
+
+import json
+import os
+import pathlib
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+
+test3r = pytest.importorskip("test3r")
+
+ROOT = pathlib.Path(os.environ.get("TEST3R_SOURCE_DIR", pathlib.Path(__file__).resolve().parents[2]))
+CLI = os.environ.get("TEST3R_CLI", str(ROOT / "build" / "test3r"))
+RANDOM_CONFIG = ROOT / "configs" / "small_random.json"
+BUNDLED = ROOT / "models" / "test3r_small"
+SIZE = 64  # small network input: fast tests
+
+
+def run_cli(*args):
+    r = subprocess.run([CLI, *map(str, args)], capture_output=True, text=True,
+                       env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"})
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def write_bmp(path, rgb):
+    """A 24-bit BMP (no numpy image library here): rows bottom-up, BGR, padded to 4 bytes."""
+    h, w, _ = rgb.shape
+    row = (3 * w + 3) // 4 * 4
+    pixels = np.zeros((h, row), np.uint8)
+    pixels[:, : 3 * w] = rgb[::-1, :, ::-1].reshape(h, 3 * w)
+    header = struct.pack("<2sIHHI", b"BM", 54 + pixels.size, 0, 0, 54)
+    info = struct.pack("<IiiHHIIiiII", 40, w, h, 1, 24, 0, pixels.size, 2835, 2835, 0, 0)
+    pathlib.Path(path).write_bytes(header + info + pixels.tobytes())
+
+
+def write_ply(path, points):
+    pts = np.asarray(points, np.float32)
+    head = ("ply\nformat binary_little_endian 1.0\nelement vertex %d\n"
+            "property float x\nproperty float y\nproperty float z\nend_header\n" % len(pts))
+    pathlib.Path(path).write_bytes(head.encode() + pts.tobytes())
+
+
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory):
+    d = tmp_path_factory.mktemp("samples")
+    run_cli("sample-images", "--out", d)
+    return [d / "view1.png", d / "view2.png"]
+
+
+@pytest.fixture(scope="module")
+def synth_views(tmp_path_factory):
+    d = tmp_path_factory.mktemp("synth")
+    run_cli("synth", "--out", d, "--views", 3, "--width", 64, "--height", 48, "--threads", 1)
+    return sorted((d / "scene_000" / "seq-01").glob("frame-*.color.png"))
+
+
+@pytest.fixture(scope="module")
+def random_model():
+    return test3r.Model(random_init=str(RANDOM_CONFIG), dtype="fp32", threads=1)
+
+
+@pytest.fixture(scope="module")
+def bundled_model():
+    return test3r.Model(weights=BUNDLED, dtype="fp32", threads=1)
+
+
+def test_model_properties(random_model):
+    c = random_model.config
+    assert c["enc_depth"] == 4 and c["enc_embed_dim"] == 192
+    assert random_model.num_parameters > 0
+    assert random_model.prompts is None
+
+
+def test_infer_equals_cli_bit_for_bit(random_model, samples, tmp_path):
+    run_cli("infer", "--random-init", RANDOM_CONFIG, "--dtype", "fp32", "--threads", 1,
+            "--size", SIZE, *samples, "--out", tmp_path)
+    out = random_model.infer(samples[0], str(samples[1]), size=SIZE)
+    assert sorted(out) == ["conf_1", "conf_2", "pts3d_1", "pts3d_2"]
+    for name, value in out.items():
+        cli = np.load(tmp_path / f"{name}.npy")
+        assert value.dtype == np.float32 and value.shape == cli.shape, name
+        assert np.array_equal(value, cli), name
+
+
+def test_numpy_input_equals_path_input(random_model, tmp_path):
+    yy, xx = np.mgrid[0:60, 0:80]
+    first = np.stack([xx * 3, yy * 4, (xx + yy) * 2], -1).astype(np.uint8)
+    second = np.ascontiguousarray(first[:, ::-1])
+    write_bmp(tmp_path / "a.bmp", first)
+    write_bmp(tmp_path / "b.bmp", second)
+    from_paths = random_model.infer(tmp_path / "a.bmp", tmp_path / "b.bmp", size=SIZE)
+    from_arrays = random_model.infer(first, second, size=SIZE)
+    for name in from_paths:
+        assert np.array_equal(from_paths[name], from_arrays[name]), name
+
+
+def test_reconstruct_equals_cli(bundled_model, synth_views, tmp_path):
+    run_cli("reconstruct", "--weights", BUNDLED, "--dtype", "fp32", "--threads", 1, "--size", SIZE,
+            "--niter", 5, "--no-viewer", *synth_views, "--out", tmp_path / "cli")
+    scene = test3r.reconstruct(bundled_model, synth_views, size=SIZE, niter=5)
+    cams = json.loads((tmp_path / "cli" / "cameras.json").read_text())["images"]
+    assert len(scene.pts3d) == len(cams) == 3
+    assert not scene.used_pair_viewer and len(scene.loss_curve) == 5
+    focals = np.array([c["focal"] for c in cams])
+    poses = np.array([c["cam_to_world"] for c in cams])
+    np.testing.assert_allclose(scene.focals, focals, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(scene.cams_to_world, poses, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(scene.intrinsics[:, 0, 0], focals, rtol=0, atol=1e-6)
+    assert scene.depth[0].shape == scene.conf[0].shape == scene.masks[0].shape
+    assert scene.rgb[0].dtype == np.uint8 and scene.pts3d[0].shape[-1] == 3
+
+    files = scene.export(tmp_path / "py", viewer=False)
+    cli_files = sorted(str(p.relative_to(tmp_path / "cli")) for p in (tmp_path / "cli").rglob("*")
+                       if p.is_file())
+    assert sorted(files) == cli_files
+    for i in range(3):
+        np.testing.assert_array_equal(np.load(tmp_path / "py" / "depth" / f"{i:03d}.npy"),
+                                      np.load(tmp_path / "cli" / "depth" / f"{i:03d}.npy"))
+
+
+def test_metrics_equal_cli(tmp_path):
+    rng = np.random.default_rng(0)
+    gt = rng.uniform(-1, 1, (300, 3)).astype(np.float32)
+    gt[:, 2] = 0.1 * np.sin(3 * gt[:, 0])
+    pred = (gt + rng.normal(0, 0.01, gt.shape)).astype(np.float32)
+    write_ply(tmp_path / "pred.ply", pred)
+    write_ply(tmp_path / "gt.ply", gt)
+    run_cli("metrics", "--pred", tmp_path / "pred.ply", "--gt", tmp_path / "gt.ply", "--json",
+            tmp_path / "m.json")
+    cli = json.loads((tmp_path / "m.json").read_text())
+    py = test3r.metrics(pred, gt, icp_threshold=0.1)
+    assert sorted(py) == sorted(cli)
+    for key, value in cli.items():
+        assert py[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+
+
+def test_tune_prompts_save_load_and_match_cli(random_model, samples, tmp_path):
+    prompts = random_model.tune(samples, epochs=1, prompt_length=2, size=SIZE, lr=1e-3)
+    try:
+        assert prompts.variant == "deep" and prompts.tokens.shape == (4, 2, 192)
+        assert prompts.num_triplets > 0 and len(prompts.losses) == prompts.num_triplets
+        prompts.save(tmp_path / "p.safetensors")
+        loaded = test3r.Prompts.load(tmp_path / "p.safetensors")
+        assert np.array_equal(loaded.tokens, prompts.tokens)
+        test3r.Prompts.load(tmp_path / "p.safetensors", model=random_model)
+        random_model.clear_prompts()
+        random_model.set_prompts(loaded)
+        out = random_model.infer(*samples, size=SIZE)
+        run_cli("infer", "--random-init", RANDOM_CONFIG, "--dtype", "fp32", "--threads", 1,
+                "--size", SIZE, "--load-prompts", tmp_path / "p.safetensors", *samples,
+                "--out", tmp_path / "cli")
+        assert np.array_equal(out["pts3d_1"], np.load(tmp_path / "cli" / "pts3d_1.npy"))
+    finally:
+        random_model.clear_prompts()
+    assert random_model.prompts is None
+
+
+def test_errors(random_model, samples, tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing.png"):
+        random_model.infer(tmp_path / "missing.png", samples[0])
+    with pytest.raises(FileNotFoundError, match="no_model_here"):
+        test3r.Model(weights=tmp_path / "no_model_here")
+    with pytest.raises(test3r.Error, match="^lr -1: must be > 0"):
+        random_model.tune(samples, lr=-1, size=SIZE)
+    with pytest.raises(ValueError, match="^ttt_epochs 0: must be >= 1"):
+        test3r.reconstruct(random_model, samples, ttt=True, ttt_epochs=0)
+    with pytest.raises(ValueError, match="uint8"):
+        random_model.infer(np.zeros((8, 8, 3), np.float32), samples[0])
+    with pytest.raises(ValueError, match="Nx3"):
+        test3r.metrics(np.zeros((4, 2)), np.zeros((4, 3)))
+    assert issubclass(test3r.Error, ValueError)
