@@ -41,6 +41,10 @@ std::vector<std::string> Paths(const std::vector<py::object>& inputs);
 // Called from progress callbacks while the GIL is released: takes the GIL, raises
 // KeyboardInterrupt (py::error_already_set) if Ctrl-C was pressed.
 void CheckInterrupt();
+// CheckInterrupt, then the progress of a stage ("ttt", "inference", "alignment"): `progress` is
+// None or False (nothing), True (a one-line counter on stderr) or a callable(stage, done, total,
+// loss).
+void Report(const py::object& progress, const char* stage, int done, int total, double loss);
 
 void RegisterModel(py::module_& m);
 void RegisterScene(py::module_& m);

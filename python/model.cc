@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <optional>
+#include <sstream>
 
 #include "common.h"
 #include "test3r/io/json.h"
@@ -112,11 +113,7 @@ PyPrompts Tune(Model& m, const std::vector<py::object>& images, bool shallow,
   for (const auto& im : PrepareImages(m, images, size.value_or(0)))
     tensors.push_back(im.tensor.to(device));
   const auto report = [&progress](int done, int total, double value) {
-    CheckInterrupt();
-    if (!progress.is_none()) {
-      py::gil_scoped_acquire gil;
-      progress("ttt", done, total, value);
-    }
+    Report(progress, "ttt", done, total, value);
   };
   ttt::TuneResult r;
   {
@@ -196,6 +193,15 @@ void RegisterModel(py::module_& m) {
       });
 
   const ttt::TuneOptions tune_defaults;
+  std::ostringstream doc;
+  doc << "Test3R test-time training on the images (paths or uint8 arrays), as `test3r tune`.\n"
+      << "None keeps the library default (lr " << tune_defaults.lr << ", epochs "
+      << tune_defaults.epochs << ", accum " << tune_defaults.accum << ", prompt_length "
+      << tune_defaults.prompt_length << ", max_triplets " << tune_defaults.triplets.max_triplets
+      << ", seed " << tune_defaults.triplets.seed
+      << "). loss 'l1' or 'scale-invariant'.\nprogress: None, True (a counter on stderr) or a "
+         "callable(stage, done, total, loss). The model keeps the tuned prompts; returns them.";
+  static const std::string tune_doc = doc.str();  // pybind11 keeps the pointer
   py::class_<Model>(m, "Model",
                     "A DUSt3R network, loaded once. weights: a model directory (model.safetensors "
                     "+ config.json), a .safetensors file or an official .pth (default: the bundled "
@@ -219,14 +225,7 @@ void RegisterModel(py::module_& m) {
            py::arg("prompt_length") = py::none(), py::arg("max_triplets") = py::none(),
            py::arg("seed") = py::none(), py::arg("loss") = "l1", py::arg("order") = "paper",
            py::arg("distinct_sources") = false, py::arg("size") = py::none(),
-           py::arg("progress") = py::none(),
-           ("Test3R test-time training on the images (paths or uint8 arrays), as `test3r tune`.\n"
-            "None keeps the library default (lr " +
-            std::to_string(tune_defaults.lr) + ", epochs " + std::to_string(tune_defaults.epochs) +
-            ", prompt_length " + std::to_string(tune_defaults.prompt_length) +
-            "). loss 'l1' or 'scale-invariant'. progress: None or a callable(stage, done, "
-            "total, loss). The model keeps the tuned prompts; returns them.")
-               .c_str())
+           py::arg("progress") = py::none(), tune_doc.c_str())
       .def("set_prompts", &SetPrompts, py::arg("prompts"),
            "Use these prompts for every later call (checked against the encoder).")
       .def(

@@ -4,9 +4,12 @@
 #include <pybind11/stl/filesystem.h>
 #include <torch/torch.h>
 
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <iomanip>
 #include <opencv2/core.hpp>
+#include <sstream>
 
 #include "common.h"
 #include "test3r/eval/metrics.h"
@@ -113,6 +116,21 @@ void CheckInterrupt() {
   if (PyErr_CheckSignals() != 0) throw py::error_already_set();
 }
 
+void Report(const py::object& progress, const char* stage, int done, int total, double loss) {
+  CheckInterrupt();
+  py::gil_scoped_acquire gil;
+  if (progress.is_none() || (py::isinstance<py::bool_>(progress) && !progress.cast<bool>())) return;
+  if (!py::isinstance<py::bool_>(progress)) {
+    progress(stage, done, total, loss);
+    return;
+  }
+  std::ostringstream line;
+  line << "\r" << stage << " " << done << "/" << total;
+  if (loss != 0) line << " loss " << std::setprecision(4) << loss;
+  line << (done >= total ? "\n" : "");
+  py::module_::import("sys").attr("stderr").attr("write")(line.str());
+}
+
 namespace {
 
 // The keyword a library option name is spelled with in Python (tune's spelling; reconstruct
@@ -124,8 +142,10 @@ std::string Keyword(const std::string& option) {
   return option;
 }
 
+// The library's wordings for a path that does not exist (errno's, and LoadModel's).
 bool IsMissingFile(const std::string& message) {
-  return message.find(std::strerror(ENOENT)) != std::string::npos;
+  return message.find(std::strerror(ENOENT)) != std::string::npos ||
+         message.rfind("weights not found: ", 0) == 0;
 }
 
 std::vector<eval::Point3> Cloud(const py::handle& obj, const char* name) {

@@ -43,6 +43,8 @@ void Set(T* field, const std::optional<T>& value) {
   if (value) *field = *value;
 }
 
+// A function-try-block: option errors (also those Tune raises inside the pipeline) are reported
+// with the reconstruct keyword.
 PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
                     const std::string& scene_graph, int niter, const std::string& schedule,
                     double lr, double min_conf_thr, double focal, int batch_size, bool clean_depth,
@@ -51,7 +53,7 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
                     std::optional<int> ttt_accum, std::optional<int64_t> prompt_length,
                     std::optional<int> max_triplets, std::optional<uint64_t> ttt_seed,
                     const std::string& ttt_loss, const std::string& prompt_order,
-                    const py::object& progress) {
+                    const py::object& progress) try {
   PyScene s;
   recon::ReconstructOptions& o = s.options;
   o.size = size.value_or(0);
@@ -64,24 +66,20 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   o.inference.batch_size = batch_size;
   o.clean_depth = clean_depth;
   o.mask_sky = mask_sky;
-  try {
-    if (ttt) {
-      ttt::TuneOptions t;
-      Set(&t.lr, ttt_lr);
-      Set(&t.epochs, ttt_epochs);
-      Set(&t.accum, ttt_accum);
-      Set(&t.prompt_length, prompt_length);
-      Set(&t.triplets.max_triplets, max_triplets);
-      Set(&t.triplets.seed, ttt_seed);
-      t.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
-      t.order = model::ParsePromptOrder(prompt_order);
-      t.loss = ttt::ParseConsistencyLoss(ttt_loss);
-      o.ttt = t;
-    }
-    o.Validate();
-  } catch (const OptionError& e) {
-    throw Error(e.Message(ReconstructKeyword(e.option())));
+  if (ttt) {
+    ttt::TuneOptions t;
+    Set(&t.lr, ttt_lr);
+    Set(&t.epochs, ttt_epochs);
+    Set(&t.accum, ttt_accum);
+    Set(&t.prompt_length, prompt_length);
+    Set(&t.triplets.max_triplets, max_triplets);
+    Set(&t.triplets.seed, ttt_seed);
+    t.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
+    t.order = model::ParsePromptOrder(prompt_order);
+    t.loss = ttt::ParseConsistencyLoss(ttt_loss);
+    o.ttt = t;
   }
+  o.Validate();
   // A directory (like --images DIR), or a list of paths / uint8 RGB arrays.
   recon::SceneInput input;
   if (py::isinstance<py::str>(images) || py::hasattr(images, "__fspath__")) {
@@ -99,21 +97,20 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
 
   recon::ReconstructHooks hooks;
   const auto report = [&progress](const char* stage, int done, int total, double loss) {
-    CheckInterrupt();
-    if (progress.is_none()) return;
-    py::gil_scoped_acquire gil;
-    progress(stage, done, total, loss);
+    Report(progress, stage, done, total, loss);
   };
   hooks.ttt_progress = [&](int done, int total, double loss) { report("ttt", done, total, loss); };
   hooks.inference_progress = [&](int done, int total) { report("inference", done, total, 0.0); };
   hooks.alignment_progress = [&](int iteration, double loss) {
-    report("alignment", iteration, o.align.niter, loss);
+    report("alignment", iteration + 1, o.align.niter, loss);
   };
   {
     py::gil_scoped_release nogil;
     s.result = recon::Reconstruct(&m.net, std::move(input), o, hooks);
   }
   return s;
+} catch (const OptionError& e) {
+  throw Error(e.Message(ReconstructKeyword(e.option())));
 }
 
 py::list Export(const PyScene& s, const Path& out_dir, bool viewer) {
@@ -241,7 +238,7 @@ void RegisterScene(py::module_& m) {
       "`test3r reconstruct`: optional Test3R tuning (ttt=True; the model keeps the prompts),\n"
       "pairs of the scene graph, the network, then the pair viewer (two images) or the global\n"
       "aligner. The keywords are the CLI's flags with '_' for '-'; poses: a cameras.json.\n"
-      "progress: None or a callable(stage, done, total, loss).");
+      "progress: None, True (a counter on stderr) or a callable(stage, done, total, loss).");
 }
 
 }  // namespace test3r::python

@@ -72,7 +72,7 @@ class Model:
         order: str = "paper",
         distinct_sources: bool = False,
         size: Optional[int] = None,
-        progress: Optional[Progress] = None,
+        progress: Union[None, bool, Progress] = None,
     ) -> Prompts: ...
     def set_prompts(self, prompts: Prompts) -> None: ...
     def clear_prompts(self) -> None: ...
@@ -134,7 +134,7 @@ def reconstruct(
     ttt_seed: Optional[int] = None,
     ttt_loss: str = "l1",
     prompt_order: str = "paper",
-    progress: Optional[Progress] = None,
+    progress: Union[None, bool, Progress] = None,
 ) -> Scene: ...
 def metrics(
     pred_points: npt.ArrayLike, gt_points: npt.ArrayLike, icp_threshold: float = 0.1, icp: bool = True

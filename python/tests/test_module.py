@@ -176,3 +176,34 @@ def test_errors(random_model, samples, tmp_path):
     with pytest.raises(ValueError, match="Nx3"):
         test3r.metrics(np.zeros((4, 2)), np.zeros((4, 3)))
     assert issubclass(test3r.Error, ValueError)
+
+
+def _rss_kib():
+    for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    pytest.skip("no /proc/self/status")
+
+
+def test_no_leak_over_200_infer_calls(random_model):
+    yy, xx = np.mgrid[0:48, 0:64]
+    first = np.stack([xx * 3, yy * 4, (xx + yy) * 2], -1).astype(np.uint8)
+    second = np.ascontiguousarray(first[::-1])
+    for _ in range(20):  # warm-up: allocator pools and caches
+        random_model.infer(first, second, size=SIZE)
+    before = _rss_kib()
+    for _ in range(200):
+        random_model.infer(first, second, size=SIZE)
+    growth = _rss_kib() - before
+    print(f"RSS growth over 200 infer calls: {growth} KiB")
+    assert growth < 16 * 1024, f"RSS grew by {growth} KiB over 200 calls"
+
+
+def test_progress_callback_and_bool(random_model, samples, capfd):
+    seen = []
+    random_model.tune(samples, epochs=1, prompt_length=2, size=SIZE, max_triplets=2,
+                      progress=lambda *a: seen.append(a))
+    random_model.clear_prompts()
+    assert seen and seen[-1][0] == "ttt" and seen[-1][1] == seen[-1][2] == 2
+    test3r.reconstruct(random_model, samples, size=SIZE, progress=True)
+    assert "inference" in capfd.readouterr().err
