@@ -13,6 +13,7 @@ endif()
 option(TEST3R_CORE_ONLY "Build only the LibTorch core, its tests and the benchmark" OFF)
 option(TEST3R_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(TEST3R_SANITIZE_PARSERS "Build only the parser tests with ASan+UBSan (no LibTorch)" OFF)
+option(TEST3R_FUZZ "Build only the libFuzzer targets of the parsers (clang, no LibTorch)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -31,6 +32,10 @@ endif()
 
 if(TEST3R_SANITIZE_PARSERS)
   include(cmake/SanitizedParsers.cmake)
+  return()
+endif()
+if(TEST3R_FUZZ)
+  include(cmake/Fuzz.cmake)
   return()
 endif()
 
