@@ -1,7 +1,13 @@
 #include "test3r/model/config.h"
 
+#include <algorithm>
+#include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <optional>
 #include <sstream>
+#include <system_error>
+#include <type_traits>
 
 #include "test3r/io/python_literal.h"
 #include "test3r/util/error.h"
@@ -24,26 +30,60 @@ nlohmann::json ModeToJson(const RegressionMode& m) {
   return nlohmann::json::array({m.mode, m.vmin, m.vmax});
 }
 
+// An integer-valued JSON number that fits an int (nlohmann's get<int> casts without checking: a
+// float out of range is undefined behaviour and 4294967320 would become 24).
+int ToInt(const nlohmann::json& v, const std::string& key, const std::string& source) {
+  if (v.is_number_integer() || v.is_number_unsigned()) {
+    const bool fits = v.is_number_unsigned()
+                          ? v.get<uint64_t>() <= uint64_t{std::numeric_limits<int>::max()}
+                          : v.get<int64_t>() >= std::numeric_limits<int>::min() &&
+                                v.get<int64_t>() <= std::numeric_limits<int>::max();
+    if (fits) return static_cast<int>(v.get<int64_t>());
+  } else if (v.is_number_float()) {
+    const double value = v.get<double>();
+    if (value == std::floor(value) && value >= std::numeric_limits<int>::min() &&
+        value <= std::numeric_limits<int>::max())
+      return static_cast<int>(value);
+  }
+  Fail(source, ": config key '", key, "' must be an integer that fits 32 bits, got ", v.dump());
+}
+
 template <typename T>
 void ReadIf(const nlohmann::json& j, const char* key, T* out, const std::string& source) {
   if (!j.contains(key) || j[key].is_null()) return;
-  try {
-    *out = j[key].get<T>();
-  } catch (const std::exception&) {
-    Fail(source, ": config key '", key, "' has an invalid value ", j[key].dump());
+  if constexpr (std::is_same_v<T, int>) {
+    *out = ToInt(j[key], key, source);
+  } else {
+    try {
+      *out = j[key].get<T>();
+    } catch (const std::exception&) {
+      Fail(source, ": config key '", key, "' has an invalid value ", j[key].dump());
+    }
   }
+}
+
+// The number after `prefix` when the whole rest of `text` is one (std::stod/stoi threw
+// std::invalid_argument on "RoPE" and read "RoPE100abc" as 100); nullopt otherwise.
+template <typename T>
+std::optional<T> NumberAfter(const std::string& text, const std::string& prefix) {
+  if (text.rfind(prefix, 0) != 0 || text.size() == prefix.size()) return std::nullopt;
+  T value{};
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data() + prefix.size(), end, value);
+  if (ec != std::errc() || ptr != end) return std::nullopt;
+  return value;
 }
 
 }  // namespace
 
 double ModelConfig::rope_freq() const {
-  if (pos_embed.rfind("RoPE", 0) != 0) return 0.0;
-  return std::stod(pos_embed.substr(4));
+  const auto freq = NumberAfter<double>(pos_embed, "RoPE");
+  return freq && std::isfinite(*freq) ? *freq : 0.0;
 }
 
 void ModelConfig::SetDefaultDptHooks() {
-  const int l2 = dec_depth;
-  dpt.hooks = {0, l2 * 2 / 4, l2 * 3 / 4, l2};
+  const int64_t l2 = dec_depth;  // 64 bits: 3 * dec_depth overflows an int for huge depths
+  dpt.hooks = {0, static_cast<int>(l2 * 2 / 4), static_cast<int>(l2 * 3 / 4), dec_depth};
   dpt.dim_tokens = {enc_embed_dim, dec_embed_dim, dec_embed_dim, dec_embed_dim};
 }
 
@@ -80,10 +120,10 @@ ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& so
   ReadIf(j, "mlp_ratio", &c.mlp_ratio, source);
   if (j.contains("img_size")) {
     const auto& s = j["img_size"];
-    if (s.is_number_integer())
-      c.img_size = {s.get<int>(), s.get<int>()};
+    if (s.is_number())
+      c.img_size = {ToInt(s, "img_size", source), ToInt(s, "img_size", source)};
     else if (s.is_array() && s.size() == 2)
-      c.img_size = {s[0].get<int>(), s[1].get<int>()};
+      c.img_size = {ToInt(s[0], "img_size", source), ToInt(s[1], "img_size", source)};
     else
       Fail(source, ": img_size must be an int or [H, W], got ", s.dump());
   }
@@ -116,8 +156,12 @@ ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& so
   if ((c.head_type == "catmlp+dpt") != (c.output_mode != "pts3d")) {
     Fail(source, ": head_type '", c.head_type, "' does not fit output_mode '", c.output_mode, "'");
   }
-  if (c.output_mode != "pts3d" && c.local_feat_dim == 0)
-    c.local_feat_dim = std::stoi(c.output_mode.substr(10));
+  if (c.output_mode != "pts3d") {
+    const auto desc_dim = NumberAfter<int>(c.output_mode, "pts3d+desc");
+    if (!desc_dim || *desc_dim <= 0)
+      Fail(source, ": output_mode '", c.output_mode, "' must be pts3d+desc<positive dim>");
+    if (c.local_feat_dim == 0) c.local_feat_dim = *desc_dim;
+  }
   for (const auto& [name, value] : {std::pair<const char*, int>{"enc_embed_dim", c.enc_embed_dim},
                                     {"enc_depth", c.enc_depth},
                                     {"enc_num_heads", c.enc_num_heads},
@@ -127,6 +171,15 @@ ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& so
                                     {"patch_size", c.patch_size}}) {
     if (value <= 0) Fail(source, ": ", name, " must be positive, got ", value);
   }
+  if (c.patch_size > InputSize::kMaxSize)
+    Fail(source, ": patch_size ", c.patch_size, " is larger than any input (", InputSize::kMaxSize,
+         ")");
+  // enc_mlp_dim() / dec_mlp_dim() cast the products to int.
+  const double widest_mlp = std::max(c.enc_embed_dim, c.dec_embed_dim) * c.mlp_ratio;
+  if (!(c.mlp_ratio > 0) || !(widest_mlp <= std::numeric_limits<int>::max()) ||
+      std::min(c.enc_embed_dim, c.dec_embed_dim) * c.mlp_ratio < 1)
+    Fail(source, ": mlp_ratio ", c.mlp_ratio, " gives no valid MLP width for embed dims ",
+         c.enc_embed_dim, " and ", c.dec_embed_dim);
   if (c.enc_embed_dim % c.enc_num_heads != 0 || (c.enc_embed_dim / c.enc_num_heads) % 4 != 0) {
     Fail(source, ": enc_embed_dim ", c.enc_embed_dim, " must split into enc_num_heads ",
          c.enc_num_heads, " heads of a multiple of 4 dims (2-D RoPE)");

@@ -52,6 +52,38 @@ TEST(ModelConfig, RejectsWhatItCannotRun) {
   EXPECT_NE(ErrorOf(nlohmann::json::array()).find("cfg.json"), std::string::npos);
 }
 
+// Inputs the config fuzzer (fuzz/config_fuzz.cc) found: each was an uncaught std:: exception or
+// undefined behaviour (signed overflow, an out-of-range float-to-int cast) instead of an Error.
+TEST(ModelConfig, FuzzerFindingsAreOneLineErrors) {
+  const nlohmann::json rope = {{"pos_embed", "RoPE100"}};
+  auto with = [&](const char* key, const nlohmann::json& value) {
+    nlohmann::json j = rope;
+    j[key] = value;
+    return ErrorOf(j);
+  };
+  EXPECT_NE(with("pos_embed", "RoPE").find("RoPE frequency"), std::string::npos);
+  EXPECT_NE(with("pos_embed", "RoPE100abc").find("RoPE frequency"), std::string::npos);
+  EXPECT_NE(with("pos_embed", "RoPE1e999").find("RoPE frequency"), std::string::npos);
+  nlohmann::json desc = {{"pos_embed", "RoPE100"}, {"head_type", "catmlp+dpt"}};
+  for (const char* mode : {"pts3d+desc", "pts3d+desc-5", "pts3d+desc99999999999", "pts3d+desc2x"}) {
+    desc["output_mode"] = mode;
+    EXPECT_NE(ErrorOf(desc).find("pts3d+desc<positive dim>"), std::string::npos) << mode;
+  }
+  EXPECT_NE(with("enc_depth", 1e30).find("'enc_depth' must be an integer"), std::string::npos);
+  EXPECT_NE(with("enc_depth", 2.5).find("'enc_depth'"), std::string::npos);
+  EXPECT_NE(with("enc_depth", 4294967320ULL).find("'enc_depth'"), std::string::npos);
+  EXPECT_EQ(with("enc_depth", 24.0), "");  // an integral float is still accepted
+  EXPECT_NE(with("img_size", {"a", 2}).find("'img_size'"), std::string::npos);
+  EXPECT_NE(with("img_size", 1e30).find("'img_size'"), std::string::npos);
+  EXPECT_NE(with("patch_size", 1 << 30).find("patch_size"), std::string::npos);
+  for (double ratio : {1e300, -1.0, 0.0, std::numeric_limits<double>::quiet_NaN(), 1e-9})
+    EXPECT_NE(with("mlp_ratio", ratio).find("mlp_ratio"), std::string::npos) << ratio;
+  // dec_depth * 3 overflowed an int in the DPT hooks; the hooks are now computed in 64 bits.
+  ModelConfig deep = ModelConfig::FromJson(
+      {{"pos_embed", "RoPE100"}, {"dec_depth", std::numeric_limits<int>::max()}}, "c");
+  EXPECT_EQ(deep.dpt.hooks[2], 1610612735);
+}
+
 TEST(ModelConfig, JsonRoundTrip) {
   ModelConfig c = ModelConfig::FromJson(
       {{"pos_embed", "RoPE100"}, {"enc_depth", 5}, {"conf_mode", nullptr}}, "c");
