@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets of the file-format parsers (fuzz/, ASan + UBSan, clang) in build-fuzz
 # and runs each for SECONDS seconds on a copy of its committed seed corpus (fuzz/corpus/<name>/),
-# so that what the fuzzer adds stays in build-fuzz. Exits non-zero on any crash, uncaught exception
-# other than test3r::Error, sanitizer report or leak; the crashing input is left in build-fuzz/crashes/.
+# so that what the fuzzer adds stays in build-fuzz; fuzz/<name>.dict, where present, is its
+# libFuzzer dictionary. Exits non-zero on any crash, uncaught exception other than test3r::Error,
+# sanitizer report or leak; the crashing input is left in build-fuzz/crashes/.
 # Usage: scripts/fuzz.sh [SECONDS=20] [TARGET...]   (targets: safetensors pickle ply ...)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,10 +27,12 @@ for name in "${targets[@]}"; do
   corpus=build-fuzz/corpus/$name
   rm -rf "$corpus" && mkdir -p "$corpus" && cp fuzz/corpus/"$name"/* "$corpus"/
   log=build-fuzz/$name.log
+  dict=()
+  [ -f fuzz/"$name".dict ] && dict=(-dict=fuzz/"$name".dict)
   status=0
   build-fuzz/"${name}_fuzz" -max_total_time="$seconds" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
-    -print_final_stats=1 -artifact_prefix=build-fuzz/crashes/"$name"- "$corpus" >"$log" 2>&1 ||
-    status=$?
+    -print_final_stats=1 -artifact_prefix=build-fuzz/crashes/"$name"- "${dict[@]}" "$corpus" \
+    >"$log" 2>&1 || status=$?
   runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   if ((status)); then
     failed+=("$name")

@@ -2,51 +2,29 @@
 
 #include <torch/torch.h>
 
-#include <cmath>
-#include <nlohmann/json.hpp>
-
 #include "test3r/io/json.h"
+#include "test3r/recon/cameras_json.h"
 #include "test3r/util/error.h"
 
 namespace test3r::recon {
 
 KnownCameras ReadCamerasJson(const std::string& path) {
-  const nlohmann::json j = io::ReadJsonFile(path);
-  if (!j.is_object() || !j.contains("images") || !j["images"].is_array() || j["images"].empty())
-    Fail(path, ": expected an object with a non-empty \"images\" list (cameras.json format)");
-  const auto& list = j["images"];
-  const int64_t n = static_cast<int64_t>(list.size());
+  const std::vector<CameraEntry> cameras = ParseCamerasJson(io::ReadJsonFile(path), path);
+  const int64_t n = static_cast<int64_t>(cameras.size());
   KnownCameras k;
   k.source = path;
   k.cams_to_world = torch::zeros({n, 4, 4}, torch::kFloat32);
   k.focals = torch::zeros({n}, torch::kFloat32);
   k.principal_points = torch::zeros({n, 2}, torch::kFloat32);
   for (int64_t i = 0; i < n; ++i) {
-    const auto& e = list[i];
-    try {
-      const auto m = e.at("cam_to_world").get<std::vector<std::vector<double>>>();
-      if (m.size() != 4) throw std::runtime_error("rows");
-      for (int r = 0; r < 4; ++r) {
-        if (m[r].size() != 4) throw std::runtime_error("cols");
-        for (int c = 0; c < 4; ++c) k.cams_to_world[i][r][c] = m[r][c];
-      }
-      const auto K = e.at("K").get<std::vector<std::vector<double>>>();
-      if (K.size() != 3 || K[0].size() != 3 || K[1].size() != 3) throw std::runtime_error("K");
-      if (std::abs(K[0][0] - K[1][1]) > 1e-6 * std::abs(K[0][0]))
-        Fail(path, ": images[", i, "].K has fx ", K[0][0], " != fy ", K[1][1],
-             " (DUSt3R uses one focal)");
-      k.focals[i] = K[0][0];
-      k.principal_points[i][0] = K[0][2];
-      k.principal_points[i][1] = K[1][2];
-      k.paths.push_back(e.value("path", std::string()));
-      k.sizes.push_back({e.value("height", 0), e.value("width", 0)});
-    } catch (const Error&) {
-      throw;
-    } catch (const std::exception&) {
-      Fail(path, ": images[", i, "] needs cam_to_world (4x4) and K (3x3) number arrays");
-    }
-    if (!(k.focals[i].item<double>() > 0))
-      Fail(path, ": images[", i, "].K has a non-positive focal");
+    const CameraEntry& camera = cameras[i];
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) k.cams_to_world[i][r][c] = camera.cam_to_world[r][c];
+    k.focals[i] = camera.focal;
+    k.principal_points[i][0] = camera.principal_point[0];
+    k.principal_points[i][1] = camera.principal_point[1];
+    k.paths.push_back(camera.path);
+    k.sizes.push_back(camera.size);
   }
   return k;
 }
