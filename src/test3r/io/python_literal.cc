@@ -21,6 +21,37 @@ bool IsIdentStart(char c) { return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= '
 bool IsIdentChar(char c) { return IsIdentStart(c) || (c >= '0' && c <= '9'); }
 bool IsDigit(char c) { return c >= '0' && c <= '9'; }
 
+// Offset of the first byte of `s` that is not part of a well-formed UTF-8 sequence (no overlong
+// forms, surrogates or code points above U+10FFFF), or npos.
+size_t InvalidUtf8At(std::string_view s) {
+  for (size_t i = 0; i < s.size();) {
+    const auto b = static_cast<unsigned char>(s[i]);
+    size_t len = 0;
+    uint32_t min = 0, cp = 0;
+    if (b < 0x80) {
+      ++i;
+      continue;
+    } else if ((b & 0xe0) == 0xc0) {
+      len = 2, min = 0x80, cp = b & 0x1f;
+    } else if ((b & 0xf0) == 0xe0) {
+      len = 3, min = 0x800, cp = b & 0x0f;
+    } else if ((b & 0xf8) == 0xf0) {
+      len = 4, min = 0x10000, cp = b & 0x07;
+    } else {
+      return i;
+    }
+    if (i + len > s.size()) return i;
+    for (size_t k = 1; k < len; ++k) {
+      const auto c = static_cast<unsigned char>(s[i + k]);
+      if ((c & 0xc0) != 0x80) return i;
+      cp = cp << 6 | (c & 0x3f);
+    }
+    if (cp < min || cp > 0x10ffff || (cp >= 0xd800 && cp < 0xe000)) return i;
+    i += len;
+  }
+  return std::string_view::npos;
+}
+
 int HexValue(char c) {
   if (c >= '0' && c <= '9') return c - '0';
   if (c >= 'a' && c <= 'f') return c - 'a' + 10;
@@ -270,7 +301,14 @@ class LiteralParser {
         Error("unterminated string");
       }
       const char c = s_[pos_++];
-      if (c == quote) return;
+      if (c == quote) {
+        // Python's str is text: bytes that are not UTF-8 would make the JSON value undumpable.
+        if (InvalidUtf8At(*out) != std::string_view::npos) {
+          pos_ = open;
+          Error("string is not valid UTF-8");
+        }
+        return;
+      }
       if (c != '\\') {
         out->push_back(c);
         continue;

@@ -124,6 +124,13 @@ TEST(PythonLiteral, Errors) {
   ExpectLiteralError(std::string(100000, '('), "nesting too deep");
   ExpectLiteralError(std::string(100000, '-') + "1", "nesting too deep");
   ExpectLiteralError(std::string(100000, '['), "nesting too deep");
+  // Found by fuzz/python_literal_fuzz.cc: raw non-UTF-8 bytes made a JSON string whose dump() in
+  // an error message threw nlohmann's type_error instead of an Error.
+  ExpectLiteralError("'Ro\x9f\x9fPE100'", "not valid UTF-8");
+  ExpectLiteralError("'\xc0\x80'", "not valid UTF-8");       // overlong NUL
+  ExpectLiteralError("'\xed\xa0\x80'", "not valid UTF-8");   // a surrogate
+  ExpectLiteralError("'ab' '\xe2\x82'", "not valid UTF-8");  // truncated sequence
+  EXPECT_EQ(ParsePythonLiteral("'\xe2\x82\xac \\xff'"), json("\xe2\x82\xac \xc3\xbf"));
 }
 
 TEST(ModelString, Dust3rLarge) {
