@@ -12,6 +12,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libzip-dev zlib1g-dev
   pybind11-dev python3-dev python3-numpy python3-pytest  # the Python module (python/) and its tests
+  clang libclang-rt-14-dev  # scripts/fuzz.sh: libFuzzer + ASan/UBSan runtimes
   nodejs chromium  # the viewer: three.js through npm, its tests in headless Chromium
 )
 
