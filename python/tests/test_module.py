@@ -207,3 +207,14 @@ def test_progress_callback_and_bool(random_model, samples, capfd):
     assert seen and seen[-1][0] == "ttt" and seen[-1][1] == seen[-1][2] == 2
     test3r.reconstruct(random_model, samples, size=SIZE, progress=True)
     assert "inference" in capfd.readouterr().err
+
+
+def test_an_exception_in_progress_stops_the_work(bundled_model, synth_views):
+    def stop(stage, done, total, loss):
+        if stage == "alignment" and done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        test3r.reconstruct(bundled_model, synth_views, size=SIZE, niter=50, progress=stop)
+    scene = test3r.reconstruct(bundled_model, synth_views, size=SIZE, niter=2)
+    assert len(scene.loss_curve) == 2
