@@ -65,9 +65,13 @@ void AddModelFlags(CLI::App& app, ModelSource* s, bool allow_random) {
 std::vector<std::string> ModelSource::Files() const {
   namespace fs = std::filesystem;
   if (weights.empty()) return {random_init};
-  const fs::path w(weights), parent = w.parent_path().empty() ? "." : w.parent_path();
-  return {weights, (w / "model.safetensors").string(), (w / "config.json").string(),
-          (parent / "config.json").string()};
+  const fs::path w(weights);
+  std::error_code ec;
+  if (fs::is_directory(w, ec))
+    return {(w / "model.safetensors").string(), (w / "config.json").string()};
+  // A tensor file reads the config.json beside it.
+  const fs::path parent = w.parent_path().empty() ? "." : w.parent_path();
+  return {weights, (parent / "config.json").string()};
 }
 
 model::Dust3r MakeModel(const ModelSource& s, const model::RuntimeOptions& runtime) {
