@@ -9,12 +9,15 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "test3r/image/image.h"
 #include "test3r/model/dust3r.h"
 #include "test3r/model/runtime.h"
+#include "test3r/ttt/tuner.h"
 
 namespace test3r::python {
 
@@ -45,6 +48,14 @@ void CheckInterrupt();
 // None or False (nothing), True (a one-line counter on stderr) or a callable(stage, done, total,
 // loss).
 void Report(const py::object& progress, const char* stage, int done, int total, double loss);
+
+// Test3R options from the keywords tune() and reconstruct(ttt=True) share; unset ones keep the
+// library's defaults.
+ttt::TuneOptions TuneKwargs(bool shallow, std::optional<double> lr, std::optional<int> epochs,
+                            std::optional<int> accum, std::optional<int64_t> prompt_length,
+                            std::optional<int> max_triplets, std::optional<uint64_t> seed,
+                            const std::string& loss, const std::string& order,
+                            bool distinct_sources);
 
 void RegisterModel(py::module_& m);
 void RegisterScene(py::module_& m);

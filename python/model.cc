@@ -36,8 +36,8 @@ struct PyPrompts {
   int num_triplets = 0;
 };
 
-// The CLI's MakeModel (tools/runtime_flags.cc): threads, device and dtype checked, then loaded or
-// built, then placed.
+// The library's MakeModel (as the CLI's): threads, device and dtype checked, then loaded or built
+// (the bundled model when neither is given), then placed.
 Model MakeModel(const std::optional<Path>& weights, const std::optional<Path>& random_init,
                 uint64_t seed, const std::string& device, const std::string& dtype,
                 std::optional<int> threads) {
@@ -46,16 +46,13 @@ Model MakeModel(const std::optional<Path>& weights, const std::optional<Path>& r
   m.runtime.device = device;
   m.runtime.dtype = dtype;
   m.runtime.threads = threads.value_or(0);
+  model::ModelSource source;
+  if (random_init)
+    source.random_init = random_init->string(), source.seed = seed;
+  else
+    source.weights = weights ? weights->string() : TEST3R_DEFAULT_MODEL_DIR;
   py::gil_scoped_release nogil;
-  model::ApplyThreads(m.runtime);
-  model::ResolveDevice(m.runtime);
-  model::ResolveDtype(m.runtime);
-  if (random_init) {
-    m.net = model::RandomModel(model::ReadConfigFile(random_init->string()), seed);
-  } else {
-    m.net = model::LoadModel(weights ? weights->string() : TEST3R_DEFAULT_MODEL_DIR);
-  }
-  model::PlaceModel(m.net, m.runtime);
+  m.net = model::MakeModel(source, m.runtime);
   return m;
 }
 
@@ -91,23 +88,37 @@ void Set(T* field, const std::optional<T>& value) {
   if (value) *field = *value;
 }
 
+}  // namespace
+
+ttt::TuneOptions TuneKwargs(bool shallow, std::optional<double> lr, std::optional<int> epochs,
+                            std::optional<int> accum, std::optional<int64_t> prompt_length,
+                            std::optional<int> max_triplets, std::optional<uint64_t> seed,
+                            const std::string& loss, const std::string& order,
+                            bool distinct_sources) {
+  ttt::TuneRequest r;
+  Set(&r.options.lr, lr);
+  Set(&r.options.epochs, epochs);
+  Set(&r.options.accum, accum);
+  Set(&r.options.prompt_length, prompt_length);
+  Set(&r.options.triplets.max_triplets, max_triplets);
+  Set(&r.options.triplets.seed, seed);
+  r.options.triplets.distinct_sources = distinct_sources;
+  r.shallow = shallow;
+  r.loss = loss;
+  r.order = order;
+  return r.Resolve();
+}
+
+namespace {
+
 PyPrompts Tune(Model& m, const std::vector<py::object>& images, bool shallow,
                std::optional<double> lr, std::optional<int> epochs, std::optional<int> accum,
                std::optional<int64_t> prompt_length, std::optional<int> max_triplets,
                std::optional<uint64_t> seed, const std::string& loss, const std::string& order,
                bool distinct_sources, std::optional<int> size, const py::object& progress) {
   if (images.empty()) Fail("tune needs at least one image");
-  ttt::TuneOptions o;
-  Set(&o.lr, lr);
-  Set(&o.epochs, epochs);
-  Set(&o.accum, accum);
-  Set(&o.prompt_length, prompt_length);
-  Set(&o.triplets.max_triplets, max_triplets);
-  Set(&o.triplets.seed, seed);
-  o.triplets.distinct_sources = distinct_sources;
-  o.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
-  o.order = model::ParsePromptOrder(order);
-  o.loss = ttt::ParseConsistencyLoss(loss);
+  const ttt::TuneOptions o = TuneKwargs(shallow, lr, epochs, accum, prompt_length, max_triplets,
+                                        seed, loss, order, distinct_sources);
   const c10::Device device = model::ModelDevice(m.net);
   std::vector<at::Tensor> tensors;
   for (const auto& im : PrepareImages(m, images, size.value_or(0)))

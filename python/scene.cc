@@ -38,11 +38,6 @@ std::string ReconstructKeyword(const std::string& option) {
   return option;
 }
 
-template <typename T>
-void Set(T* field, const std::optional<T>& value) {
-  if (value) *field = *value;
-}
-
 // A function-try-block: option errors (also those Tune raises inside the pipeline) are reported
 // with the reconstruct keyword.
 PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
@@ -66,19 +61,9 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   o.inference.batch_size = batch_size;
   o.clean_depth = clean_depth;
   o.mask_sky = mask_sky;
-  if (ttt) {
-    ttt::TuneOptions t;
-    Set(&t.lr, ttt_lr);
-    Set(&t.epochs, ttt_epochs);
-    Set(&t.accum, ttt_accum);
-    Set(&t.prompt_length, prompt_length);
-    Set(&t.triplets.max_triplets, max_triplets);
-    Set(&t.triplets.seed, ttt_seed);
-    t.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
-    t.order = model::ParsePromptOrder(prompt_order);
-    t.loss = ttt::ParseConsistencyLoss(ttt_loss);
-    o.ttt = t;
-  }
+  if (ttt)
+    o.ttt = TuneKwargs(shallow, ttt_lr, ttt_epochs, ttt_accum, prompt_length, max_triplets,
+                       ttt_seed, ttt_loss, prompt_order, false);
   o.Validate();
   // A directory (like --images DIR), or a list of paths / uint8 RGB arrays.
   recon::SceneInput input;

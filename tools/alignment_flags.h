@@ -21,8 +21,8 @@ struct AlignmentFlags {
                                   const recon::ReconstructOptions& options) const;
 };
 
-// --niter --schedule --lr --min-conf-thr --focal [--poses --clean-depth --mask-sky --cam-size
-// --colmap-points]; `exports` null: only the optimiser's flags (eval).
+// recon::AlignmentOptionTable, and with `exports` --poses, the export options and --no-viewer;
+// `exports` null: only the optimiser's flags (eval).
 void AddAlignmentFlags(CLI::App& cmd, recon::ReconstructOptions* options, AlignmentFlags* exports);
 
 }  // namespace test3r::cli

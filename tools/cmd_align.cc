@@ -48,12 +48,14 @@ void RunAlign(AlignArgs& a) {
   const recon::ReconstructResult r =
       recon::Reconstruct(nullptr, {{}, std::move(file.images), std::move(p)}, o, hooks);
   EndBar(&bar);
-  PrintSceneResult(r.scene, r.used_pair_viewer);
-
+  std::cout << recon::DescribeScene(r.scene, r.used_pair_viewer);
   const Stopwatch export_time;
-  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)), a.out);
-  PrintStages(
-      {{"load", load}, {"alignment", r.seconds.alignment}, {"export", export_time.Seconds()}});
+  std::cout << exporter::DescribeExport(
+                   exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)),
+                   a.out)
+            << FormatStages({{"load", load},
+                             {"alignment", r.seconds.alignment},
+                             {"export", export_time.Seconds()}});
 }
 
 }  // namespace
@@ -62,10 +64,11 @@ void RegisterAlign(CLI::App& app) {
   auto args = std::make_shared<AlignArgs>();
   CLI::App* cmd = app.add_subcommand(
       "align", "global alignment + exports from saved pair predictions (reconstruct --save-pairs)");
-  cmd->add_option("--pairs", args->pairs, "pair predictions (.safetensors, docs/pairs_format.md)")
-      ->required();
-  cmd->add_option("--out", args->out, "output directory")->required();
-  AddRuntimeFlags(*cmd, &args->runtime, /*with_dtype=*/false);
+  AddOptions(*cmd, {OptionSpec{"pairs", &args->pairs,
+                               "pair predictions (.safetensors, docs/pairs_format.md)"}
+                        .Required(),
+                    OptionSpec{"out", &args->out, "output directory"}.Required()});
+  AddOptions(*cmd, model::RuntimeOptionTable(&args->runtime, /*with_dtype=*/false));
   AddAlignmentFlags(*cmd, &args->options, &args->alignment);
   cmd->callback([args] { RunAlign(*args); });
 }

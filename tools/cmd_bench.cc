@@ -35,17 +35,14 @@ void RegisterBench(CLI::App& app) {
   auto args = std::make_shared<BenchArgs>();
   CLI::App* cmd = app.add_subcommand(
       "bench", "time the network stages for one pair (GFLOP/s vs the machine's sgemm)");
-  AddModelFlags(*cmd, &args->source);
-  AddRuntimeFlags(*cmd, &args->runtime);
-  AddSizeFlag(*cmd, &args->size);
-  cmd->add_option("--iters", args->iters, "repetitions per stage (best is reported)")
-      ->capture_default_str();
-  cmd->add_flag("--ttt", args->ttt,
-                "time one Test3R step (forward + backward) against the naive schedule");
-  cmd->add_option("--prompt-length", args->prompt_length, "prompt tokens per layer for --ttt")
-      ->capture_default_str();
-  cmd->add_flag("--json", args->json, "print one JSON object (the timings, rates, memory, CPU)");
-  MapOption(*cmd, "iters", "--iters");
+  AddModelFlags(*cmd, &args->source, &args->runtime);
+  AddOptions(
+      *cmd,
+      {model::SizeOption(&args->size),
+       {"iters", &args->iters, "repetitions per stage (best is reported)"},
+       {"ttt", &args->ttt, "time one Test3R step (forward + backward) against the naive schedule"},
+       {"prompt-length", &args->prompt_length, "prompt tokens per layer for --ttt"},
+       {"json", &args->json, "print one JSON object (the timings, rates, memory, CPU)"}});
   cmd->callback([args] { RunBench(*args); });
 }
 

@@ -4,7 +4,6 @@
 #include <memory>
 
 #include "commands.h"
-#include "output.h"
 #include "runtime_flags.h"
 #include "test3r/exporter/exporter.h"
 #include "test3r/model/prompts.h"
@@ -12,6 +11,7 @@
 #include "test3r/recon/reconstruct.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::cli {
 namespace {
@@ -46,13 +46,13 @@ void RunInfer(const InferArgs& a) {
   std::cout << "images: " << im[0].path << " (" << im[0].width << "x" << im[0].height << "), "
             << im[1].path << " (" << im[1].width << "x" << im[1].height << ")\n"
             << "wrote " << a.out << "/pts3d_1.npy, conf_1.npy, pts3d_2.npy, conf_2.npy, "
-            << "preview.ply (" << points << " points)\n";
-  PrintStages({{"load model", model_seconds},
-               {"load images", image_seconds},
-               {"encoder", stages.encoder},
-               {"decoder", stages.decoder},
-               {"heads", stages.heads},
-               {"export", export_time.Seconds()}});
+            << "preview.ply (" << points << " points)\n"
+            << FormatStages({{"load model", model_seconds},
+                             {"load images", image_seconds},
+                             {"encoder", stages.encoder},
+                             {"decoder", stages.decoder},
+                             {"heads", stages.heads},
+                             {"export", export_time.Seconds()}});
 }
 
 }  // namespace
@@ -61,13 +61,12 @@ void RegisterInfer(CLI::App& app) {
   auto args = std::make_shared<InferArgs>();
   CLI::App* cmd =
       app.add_subcommand("infer", "run the network on one image pair and write its pointmaps");
-  AddModelFlags(*cmd, &args->source);
-  AddRuntimeFlags(*cmd, &args->runtime);
+  AddModelFlags(*cmd, &args->source, &args->runtime);
   cmd->add_option("images", args->images, "IMG1 IMG2")->required()->expected(2);
   cmd->add_option("--out", args->out, "output directory")->required();
-  AddSizeFlag(*cmd, &args->size);
-  cmd->add_option("--load-prompts", args->load_prompts,
-                  "Test3R prompts tuned earlier (tune --out)");
+  AddOptions(*cmd,
+             {model::SizeOption(&args->size),
+              {"load-prompts", &args->load_prompts, "Test3R prompts tuned earlier (tune --out)"}});
   cmd->callback([args] { RunInfer(*args); });
 }
 

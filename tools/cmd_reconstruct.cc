@@ -14,7 +14,6 @@
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/overwrite_guard.h"
-#include "tuning_flags.h"
 
 namespace test3r::cli {
 namespace {
@@ -28,7 +27,7 @@ struct ReconstructArgs {
   recon::ReconstructOptions options;
   AlignmentFlags alignment;
   bool ttt = false;  // Test3R test-time training before the inference
-  TuneFlags tune;
+  ttt::TuneRequest tune;
 };
 
 void RunReconstruct(ReconstructArgs& a) {
@@ -68,19 +67,7 @@ void RunReconstruct(ReconstructArgs& a) {
   };
   hooks.after_inference = [&](const recon::ReconstructResult& r) {
     EndBar(&infer_bar);
-    bool same_size = true;
-    for (const auto& im : r.images)
-      same_size = same_size && im.height == r.images[0].height && im.width == r.images[0].width;
-    std::cout << "images: " << paths.size() << (paths.size() == 1 ? " (duplicated)" : "");
-    if (same_size)
-      std::cout << ", " << r.images[0].width << "x" << r.images[0].height << " at the network\n";
-    else
-      std::cout << ", mixed sizes (pairs run one at a time)\n";
-    if (r.tuning) PrintTuning(*r.tuning, *o.ttt);
-    std::cout << "pairs: " << r.pairs.size() << " (" << o.scene_graph
-              << ", symmetrised); encoder ran " << r.inference.images_encoded << " images in "
-              << r.inference.encoder_batches << " batches, decoder " << r.inference.pairs_decoded
-              << " pairs in " << r.inference.decoder_batches << " batches\n";
+    std::cout << recon::DescribeInference(r, o, paths.size());
     if (!a.save_pairs.empty()) {
       recon::SavePairs(a.save_pairs, r.predictions, r.images, a.save_pairs_images);
       std::cout << "saved the pair predictions to " << a.save_pairs << "\n";
@@ -89,19 +76,20 @@ void RunReconstruct(ReconstructArgs& a) {
   hooks.alignment_progress = AlignmentProgress(o.align.niter, &align_bar);
   const recon::ReconstructResult r = recon::Reconstruct(&net, {paths, {}, {}}, o, hooks);
   EndBar(&align_bar);
-  PrintSceneResult(r.scene, r.used_pair_viewer);
+  std::cout << recon::DescribeScene(r.scene, r.used_pair_viewer);
   if (!a.save_prompts.empty()) {
     model::SavePrompts(a.save_prompts, r.tuning->prompts);
     std::cout << "wrote the tuned prompts to " << a.save_prompts << "\n";
   }
 
   const Stopwatch export_time;
-  PrintExport(exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)), a.out);
-  PrintStages({{"load", model_load + r.seconds.load},
-               {"ttt", r.seconds.ttt},
-               {"inference", r.seconds.inference},
-               {"alignment", r.seconds.alignment},
-               {"export", export_time.Seconds()}});
+  std::cout << exporter::DescribeExport(
+      exporter::ExportScene(r.scene, r.images, a.out, a.alignment.Exports(r, o)), a.out);
+  std::cout << FormatStages({{"load", model_load + r.seconds.load},
+                             {"ttt", r.seconds.ttt},
+                             {"inference", r.seconds.inference},
+                             {"alignment", r.seconds.alignment},
+                             {"export", export_time.Seconds()}});
 }
 
 }  // namespace
@@ -112,32 +100,26 @@ void RegisterReconstruct(CLI::App& app) {
       "reconstruct",
       "photos -> pairwise inference -> global alignment -> scene.npz/ply/glb, cameras.json, "
       "COLMAP model, depth maps");
-  AddModelFlags(*cmd, &args->source);
-  AddRuntimeFlags(*cmd, &args->runtime);
+  AddModelFlags(*cmd, &args->source, &args->runtime);
   recon::ReconstructOptions& o = args->options;
-  cmd->add_option("images", args->images, "image files");
-  cmd->add_option("--images", args->images_dir,
-                  "a directory: its jpg/jpeg/png/bmp/tif/tiff/webp files, sorted by name");
-  cmd->add_option("--out", args->out, "output directory")->required();
-  AddSizeFlag(*cmd, &o.size);
-  cmd->add_option("--scene-graph", o.scene_graph,
-                  "complete, swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I")
-      ->capture_default_str();
-  cmd->add_option("--batch-size", o.inference.batch_size, "pairs per decoder batch")
-      ->capture_default_str();
-  MapOption(*cmd, "scene_graph", "--scene-graph");
-  MapOption(*cmd, "inference.batch_size", "--batch-size");
+  AddOptions(*cmd, {OptionSpec{"images", &args->images, "image files"}.Positional().NoDefault(),
+                    {"images", &args->images_dir,
+                     "a directory: its jpg/jpeg/png/bmp/tif/tiff/webp files, sorted by name"},
+                    OptionSpec{"out", &args->out, "output directory"}.Required(),
+                    model::SizeOption(&o.size)});
+  AddOptions(*cmd, recon::PairingOptionTable(&o));
   AddAlignmentFlags(*cmd, &o, &args->alignment);
-  cmd->add_option("--save-pairs", args->save_pairs,
-                  "also store every pair's prediction in this .safetensors (for test3r align)");
-  cmd->add_flag("--save-pairs-images", args->save_pairs_images,
-                "store the images' pixels in the --save-pairs file too");
-  cmd->add_flag("--ttt", args->ttt,
-                "Test3R: tune visual prompts on the images' triplets before the inference");
-  AddTuneFlags(*cmd, &args->tune, "ttt-");
-  cmd->add_option("--save-prompts", args->save_prompts, "with --ttt: write the tuned prompts");
-  cmd->add_option("--load-prompts", args->load_prompts,
-                  "use prompts tuned earlier (tune / reconstruct --save-prompts) without tuning");
+  AddOptions(*cmd, {{"save-pairs", &args->save_pairs,
+                     "also store every pair's prediction in this .safetensors (for test3r align)"},
+                    {"save-pairs-images", &args->save_pairs_images,
+                     "store the images' pixels in the --save-pairs file too"},
+                    {"ttt", &args->ttt,
+                     "Test3R: tune visual prompts on the images' triplets before the inference"}});
+  AddOptions(*cmd, ttt::TuneOptionTable(&args->tune), "ttt-");
+  AddOptions(*cmd, {{"save-prompts", &args->save_prompts, "with --ttt: write the tuned prompts"},
+                    {"load-prompts", &args->load_prompts,
+                     "use prompts tuned earlier (tune / reconstruct --save-prompts) without "
+                     "tuning"}});
   cmd->callback([args] { RunReconstruct(*args); });
 }
 

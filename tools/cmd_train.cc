@@ -3,11 +3,11 @@
 #include <iostream>
 
 #include "commands.h"
-#include "output.h"
 #include "runtime_flags.h"
 #include "test3r/model/weights.h"
 #include "test3r/train/trainer.h"
 #include "test3r/util/error.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::cli {
 namespace {
@@ -27,6 +27,8 @@ struct TrainArgs {
 void RunTrain(TrainArgs& a) {
   if (a.config.empty() == a.init.empty()) Fail("train: give exactly one of --config and --init");
   model::ApplyThreads(a.runtime);
+  model::ResolveDevice(a.runtime);  // a bad --device or --dtype fails before the data loads
+  model::ResolveDtype(a.runtime);
   eval::DatasetOptions data;
   data.root = a.data;
   data.split = "train";
@@ -57,44 +59,26 @@ void RunTrain(TrainArgs& a) {
         bar.Update(s.step, suffix);
       });
   bar.Finish();
-  double tail = 0;
-  const size_t n = std::min<size_t>(100, r.log.size());
-  for (size_t i = r.log.size() - n; i < r.log.size(); ++i) tail += r.log[i].loss;
-  std::cout << "trained steps " << r.first_step + 1 << ".." << o.steps << " in "
-            << FormatSeconds(r.log.back().seconds) << "; mean loss of the last " << n << " steps "
-            << tail / n << "\nwrote " << o.out_dir
-            << "/{model.safetensors,config.json,loss.csv,loss.png}\n";
+  std::cout << train::DescribeTraining(r, o);
 }
 
 }  // namespace
 
 void RegisterTrain(CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
-  train::TrainOptions& o = args->options;
   CLI::App* cmd = app.add_subcommand(
       "train", "train (or fine-tune) a DUSt3R model on posed RGB-D scenes with DUSt3R's loss");
-  cmd->add_option("--data", args->data, "dataset root (e.g. written by test3r synth)")->required();
-  cmd->add_option("--dataset", args->dataset, "its layout: synthetic, 7scenes, nrgbd")
-      ->capture_default_str();
-  cmd->add_option("--config", args->config, "config.json of a fresh model");
-  cmd->add_option("--init", args->init, "weights to fine-tune instead of --config");
-  cmd->add_option("--init-seed", args->init_seed, "seed of the fresh model's initialisation")
-      ->capture_default_str();
-  cmd->add_option("--out", o.out_dir, "output directory (weights, loss.csv, loss.png)")->required();
-  AddSizeFlag(*cmd, &args->size);
-  cmd->add_option("--steps", o.steps, "optimiser steps")->capture_default_str();
-  cmd->add_option("--batch", o.batch, "pairs per step")->capture_default_str();
-  cmd->add_option("--lr", o.lr, "peak learning rate")->capture_default_str();
-  cmd->add_option("--min-lr", o.min_lr, "final learning rate of the cosine")->capture_default_str();
-  cmd->add_option("--warmup", o.warmup_steps, "linear warm-up steps")->capture_default_str();
-  cmd->add_option("--weight-decay", o.weight_decay, "AdamW weight decay (matrices only)")
-      ->capture_default_str();
-  cmd->add_option("--alpha", o.alpha, "ConfLoss alpha")->capture_default_str();
-  cmd->add_option("--seed", o.seed, "pair-sampling seed")->capture_default_str();
-  cmd->add_option("--save-every", o.save_every, "steps between checkpoints")->capture_default_str();
-  cmd->add_flag("--half", o.half_precision, "store the final weights as float16");
-  cmd->add_flag("--resume", args->resume, "continue from the checkpoint in --out");
-  AddRuntimeFlags(*cmd, &args->runtime);
+  AddOptions(
+      *cmd,
+      {OptionSpec{"data", &args->data, "dataset root (e.g. written by test3r synth)"}.Required(),
+       {"dataset", &args->dataset, "its layout: synthetic, 7scenes, nrgbd"},
+       {"config", &args->config, "config.json of a fresh model"},
+       {"init", &args->init, "weights to fine-tune instead of --config"},
+       {"init-seed", &args->init_seed, "seed of the fresh model's initialisation"},
+       model::SizeOption(&args->size)});
+  AddOptions(*cmd, train::TrainOptionTable(&args->options));
+  AddOptions(*cmd, {{"resume", &args->resume, "continue from the checkpoint in --out"}});
+  AddOptions(*cmd, model::RuntimeOptionTable(&args->runtime));
   cmd->callback([args] { RunTrain(*args); });
 }
 

@@ -2,17 +2,13 @@
 
 #include <iostream>
 #include <memory>
-#include <optional>
 
 #include "commands.h"
 #include "output.h"
 #include "runtime_flags.h"
-#include "test3r/model/runtime.h"
 #include "test3r/recon/reconstruct.h"
-#include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/overwrite_guard.h"
-#include "tuning_flags.h"
 
 namespace test3r::cli {
 namespace {
@@ -20,14 +16,13 @@ namespace {
 struct TuneArgs {
   ModelSource source;
   model::RuntimeOptions runtime;
-  TuneFlags tune;
+  ttt::TuneRequest tune;
   std::vector<std::string> images;
   std::string out;
   int size = 0;
 };
 
 void RunTune(const TuneArgs& a) {
-  if (a.images.empty()) Fail("tune needs at least one image");
   const ttt::TuneOptions o = a.tune.Resolve();
   CheckOutputFile(a.out, "--out");
   std::vector<std::string> inputs = a.source.Files();
@@ -35,23 +30,22 @@ void RunTune(const TuneArgs& a) {
   CheckNotAnInput(a.out, inputs, "--out");
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
-  const c10::Device device = model::ModelDevice(net);
   std::vector<at::Tensor> images;
   for (const auto& im : recon::LoadImages(a.images, recon::NetworkInput(net->config(), a.size)))
-    images.push_back(im.tensor.to(device));
+    images.push_back(im.tensor.to(model::ModelDevice(net)));
   const double load = load_time.Seconds();
   const Stopwatch tune_time;
   std::optional<ProgressBar> bar;
   const ttt::TuneResult r = ttt::Tune(net, images, o, TuningProgress(&bar));
   EndBar(&bar);
-  PrintTuning(r, o);
+  std::cout << ttt::DescribeTuning(r, o);
   const double tuning = tune_time.Seconds();
   const Stopwatch save_time;
   model::SavePrompts(a.out, r.prompts);
   std::cout << "wrote " << a.out << " (" << model::ToString(r.prompts.variant) << " prompts, "
             << r.prompts.tokens.size(0) << " x " << r.prompts.length() << " x "
-            << r.prompts.tokens.size(2) << ")\n";
-  PrintStages({{"load", load}, {"ttt", tuning}, {"save", save_time.Seconds()}});
+            << r.prompts.tokens.size(2) << ")\n"
+            << FormatStages({{"load", load}, {"ttt", tuning}, {"save", save_time.Seconds()}});
 }
 
 }  // namespace
@@ -60,12 +54,11 @@ void RegisterTune(CLI::App& app) {
   auto args = std::make_shared<TuneArgs>();
   CLI::App* cmd = app.add_subcommand(
       "tune", "Test3R: tune visual prompts on a scene's image triplets, save them");
-  AddModelFlags(*cmd, &args->source);
-  AddRuntimeFlags(*cmd, &args->runtime);
-  AddTuneFlags(*cmd, &args->tune);
+  AddModelFlags(*cmd, &args->source, &args->runtime);
+  AddOptions(*cmd, ttt::TuneOptionTable(&args->tune));
   cmd->add_option("images", args->images, "the scene's images")->required();
   cmd->add_option("--out", args->out, "prompt file to write (.safetensors)")->required();
-  AddSizeFlag(*cmd, &args->size);
+  AddOptions(*cmd, {model::SizeOption(&args->size)});
   cmd->callback([args] { RunTune(*args); });
 }
 

@@ -1,10 +1,8 @@
 #include "runtime_flags.h"
 
-#include <filesystem>
 #include <map>
-
-#include "test3r/model/weights.h"
-#include "test3r/util/error.h"
+#include <type_traits>
+#include <variant>
 
 namespace test3r::cli {
 
@@ -28,66 +26,38 @@ std::string FlagFor(const CLI::App& root, const std::string& option) {
   return option;
 }
 
-void AddRuntimeFlags(CLI::App& app, model::RuntimeOptions* o, bool with_dtype) {
-  app.add_option("--device", o->device, "cpu or cuda")->capture_default_str();
-  if (with_dtype) {
-    app.add_option("--dtype", o->dtype, "fp32, bf16 or fp16 (fp16: CUDA only) for the transformer")
-        ->capture_default_str();
+void AddOptions(CLI::App& app, const OptionTable& table, const std::string& prefix) {
+  for (const OptionSpec& spec : table) {
+    const std::string flag =
+        spec.positional ? spec.name : "--" + (spec.prefixable ? prefix : "") + spec.name;
+    CLI::Option* option = std::visit(
+        [&](auto* target) {
+          if constexpr (std::is_same_v<decltype(target), bool*>)
+            return app.add_flag(flag, *target, spec.help);
+          else
+            return app.add_option(flag, *target, spec.help);
+        },
+        spec.target);
+    const bool is_list = std::holds_alternative<std::vector<std::string>*>(spec.target) ||
+                         std::holds_alternative<std::vector<double>*>(spec.target);
+    if (is_list) option->delimiter(',');
+    if (spec.expected > 0) option->expected(spec.expected);
+    if (spec.required) option->required();
+    if (spec.show_default && !std::holds_alternative<bool*>(spec.target))
+      option->capture_default_str();
+    MapOption(app, spec.key.empty() ? spec.name : spec.key, flag);
   }
-  app.add_option("--threads", o->threads, "LibTorch intra-op threads (0 = all cores)")
-      ->capture_default_str();
-  for (const char* name : {"device", "dtype", "threads"})
-    MapOption(app, name, "--" + std::string(name));
 }
 
-void AddSizeFlag(CLI::App& app, int* size) {
-  app.add_option("--size", *size,
-                 "network input: 0 = the model's own (the long side of its img_size); 224 = "
-                 "upstream's square crop; else the long side, a multiple of the patch size")
-      ->capture_default_str();
-  MapOption(app, "size", "--size");
-}
-
-void AddModelFlags(CLI::App& app, ModelSource* s, bool allow_random) {
+void AddModelFlags(CLI::App& app, ModelSource* s, model::RuntimeOptions* runtime) {
   auto* w = app.add_option(
       "--weights", s->weights,
       "model directory (model.safetensors + config.json), .safetensors file, or official .pth");
-  if (allow_random) {
-    auto* r = app.add_option("--random-init", s->random_init,
-                             "build this config.json architecture with random weights");
-    app.add_option("--init-seed", s->seed, "seed of --random-init")->capture_default_str();
-    w->excludes(r);
-  } else {
-    w->required();
-  }
-}
-
-std::vector<std::string> ModelSource::Files() const {
-  namespace fs = std::filesystem;
-  if (weights.empty()) return {random_init};
-  const fs::path w(weights);
-  std::error_code ec;
-  if (fs::is_directory(w, ec))
-    return {(w / "model.safetensors").string(), (w / "config.json").string()};
-  // A tensor file reads the config.json beside it.
-  const fs::path parent = w.parent_path().empty() ? "." : w.parent_path();
-  return {weights, (parent / "config.json").string()};
-}
-
-model::Dust3r MakeModel(const ModelSource& s, const model::RuntimeOptions& runtime) {
-  model::ApplyThreads(runtime);
-  model::ResolveDevice(runtime);
-  model::ResolveDtype(runtime);
-  model::Dust3r net{nullptr};
-  if (!s.weights.empty()) {
-    net = model::LoadModel(s.weights);
-  } else if (!s.random_init.empty()) {
-    net = model::RandomModel(model::ReadConfigFile(s.random_init), s.seed);
-  } else {
-    Fail("give --weights PATH or --random-init CONFIG.json");
-  }
-  model::PlaceModel(net, runtime);
-  return net;
+  auto* r = app.add_option("--random-init", s->random_init,
+                           "build this config.json architecture with random weights");
+  app.add_option("--init-seed", s->seed, "seed of --random-init")->capture_default_str();
+  w->excludes(r);
+  if (runtime != nullptr) AddOptions(app, model::RuntimeOptionTable(runtime));
 }
 
 }  // namespace test3r::cli

@@ -11,26 +11,20 @@
 
 #include "test3r/model/dust3r.h"
 #include "test3r/model/runtime.h"
+#include "test3r/util/options.h"
 
 namespace test3r::cli {
 
-// --device, --dtype, --threads
-void AddRuntimeFlags(CLI::App& app, model::RuntimeOptions* options, bool with_dtype = true);
+// Registers a library option table: --name (--<prefix>name for the prefixable ones), switches for
+// bool targets, comma lists for vectors, defaults shown; maps each key to its flag (MapOption).
+void AddOptions(CLI::App& app, const OptionTable& table, const std::string& prefix = "");
+
+using model::MakeModel;
+using model::ModelSource;
 
 // --weights PATH | --random-init CONFIG.json (exactly one)
-struct ModelSource {
-  std::string weights;
-  std::string random_init;
-  uint64_t seed = 0;
-  // Every file loading the model may read: outputs must not be one of them (CheckNotAnInput).
-  std::vector<std::string> Files() const;
-};
-void AddModelFlags(CLI::App& app, ModelSource* source, bool allow_random = true);
-// Loads or builds the model and places it as the runtime options say.
-model::Dust3r MakeModel(const ModelSource& source, const model::RuntimeOptions& runtime);
-
-// --size: the network input (0 = the model's own; model::ModelConfig::Input).
-void AddSizeFlag(CLI::App& app, int* size);
+// With `runtime`, also its options (model::RuntimeOptionTable).
+void AddModelFlags(CLI::App& app, ModelSource* source, model::RuntimeOptions* runtime = nullptr);
 
 // `option` (a library name, e.g. "align.niter") is spelled `flag` on `app`.
 void MapOption(const CLI::App& app, const std::string& option, const std::string& flag);

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <iomanip>
+#include <ostream>
 #include <sstream>
 
 #include "test3r/align/geometry.h"
@@ -232,6 +233,48 @@ std::string FormatDemoTable(const DemoResult& result) {
     t << std::setw(9) << v;
   t << "\n";
   return t.str();
+}
+
+OptionTable DemoOptionTable(DemoOptions* o) {
+  return {{"out", &o->out_dir, "output directory"},
+          {"scene-seed", &o->scene_seed, "seed of the rendered scene"},
+          {"style", &o->style, "scene style (mixed is the training style)"},
+          {"views", &o->views, "views of the scene"},
+          {"viewer-points", &o->viewer_points, "at most this many points per page scene"}};
+}
+
+DemoHooks TextHooks(const DemoOptions& o, std::ostream& out, std::ostream& err) {
+  DemoHooks hooks;
+  hooks.scene_ready = [o, &out](const DemoResult& r) {
+    out << "scene: " << o.views << " views " << r.scene.width << "x" << r.scene.height << ", style "
+        << o.style << ", focal " << o.focal_min << "-" << o.focal_max << " image widths, seed "
+        << o.scene_seed << " -> " << r.scene_dir << "\n";
+  };
+  hooks.run_started = [&out](const DemoRun& run) {
+    if (!run.tune) return;
+    out << run.label << ": " << model::ToString(run.tune->variant) << " prompts, Np "
+        << run.tune->prompt_length << ", lr " << run.tune->lr << ", " << run.tune->epochs
+        << " epoch(s)\n";
+  };
+  hooks.run_finished = [&out, &err](const DemoRun& run, const recon::ReconstructResult& r) {
+    if (r.tuning) out << ttt::DescribeTuning(*r.tuning, *run.tune);
+    if (!run.ok) {
+      err << run.label << ": the reconstruction cannot be scored: " << run.error << "\n";
+      return;
+    }
+    out << run.label << ": " << std::setprecision(3) << run.seconds << " s -> " << run.dir
+        << "/{scene.ply,scene.glb,cameras.json,...}\n";
+  };
+  return hooks;
+}
+
+std::string DescribeDemo(const DemoResult& r) {
+  std::string text = "\n" + FormatDemoTable(r) +
+                     "(Acc / Comp: mean and median distances after the protocol's normalisation, "
+                     "lower is better; NC: normal consistency, higher is better)\n";
+  if (!r.page.empty())
+    text += "open " + r.page + " in a browser to see the three reconstructions\n";
+  return text;
 }
 
 }  // namespace test3r::demo

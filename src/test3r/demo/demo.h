@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <iosfwd>
 #include <optional>
 #include <string>
 #include <vector>
@@ -31,6 +32,9 @@ struct DemoOptions {
   ttt::TuneOptions tune = DefaultTuning();
   static ttt::TuneOptions DefaultTuning();
 };
+
+// out, scene-seed, style, views, viewer-points (the focal range and Test3R by the caller).
+OptionTable DemoOptionTable(DemoOptions* options);
 
 struct DemoRun {
   std::string label;  // "DUSt3R", "DUSt3R + Test3R", "DUSt3R + Test3R-S"
@@ -61,6 +65,12 @@ struct DemoHooks {
 };
 
 DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHooks& hooks = {});
+
+// Hooks that report the scene, each run's settings, tuning and outcome as lines on `out` (a run
+// that cannot be scored on `err`); the reconstruct hooks are left empty.
+DemoHooks TextHooks(const DemoOptions& options, std::ostream& out, std::ostream& err);
+// The table, the metric legend and the page to open.
+std::string DescribeDemo(const DemoResult& result);
 
 // The metric table: one row per run (Acc, Acc-med, Comp, Comp-med, NC, NC-med, then depth AbsRel
 // and delta < 1.25), then a "constant depth" row with the reference's depth metrics.

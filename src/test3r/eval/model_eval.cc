@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <iomanip>
 #include <sstream>
 
 #include "test3r/model/prompts.h"
@@ -147,6 +148,61 @@ ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const Mod
     WriteFileAtomic((dir / "ttt.csv").string(), csv.str());
   }
   return result;
+}
+
+OptionTable EvalOptionTable(EvalOptions* o, ModelEvalOptions* m) {
+  DatasetOptions& d = o->data;
+  OptionTable t{
+      {"root", &d.root, "the dataset's folder"},
+      {"out", &o->out_dir, "output folder (per-scene JSON, results.csv, table)"},
+      {"scenes", &d.scenes, "only these scenes (full names like chess/seq-03 or their first part)"},
+      {"max-views", &d.max_views,
+       "at most N views per scene (3D: the first N keyframes; depth: key + N-1 sources); 0 = "
+       "all"},
+      {"keyframe-every", &d.keyframe_every,
+       "keyframe stride (0 = the protocol's: 200 for 7scenes, 500 for nrgbd, 1 for synthetic)"},
+      {"split", &d.split, "7scenes / synthetic split: test or train"},
+      {"sample-list", &d.sample_list,
+       "dtu / eth3d: RobustMVD's sample-list pickle (default ROOT/<dataset>.robustmvd.mvd.pickle)"},
+      {"icp-threshold", &o->reconstruction.icp_threshold,
+       "ICP max correspondence distance, scene units"},
+      {"method", &o->method, "row label of the table (default: the weights' name)"},
+      {"resume", &o->resume,
+       "keep the scenes whose file in the output folder holds a complete result of these settings"},
+      {"load-prompts", &m->load_prompts_dir,
+       "a directory of <scene>.safetensors prompts (as save-prompts writes) to use without tuning",
+       "load_prompts_dir"},
+      {"save-prompts", &m->save_prompts_dir,
+       "with Test3R tuning: write every scene's tuned prompts to this directory",
+       "save_prompts_dir"}};
+  t[0].required = t[1].required = true;
+  for (OptionSpec& spec : t)
+    spec.show_default = spec.name == "max-views" || spec.name == "keyframe-every" ||
+                        spec.name == "split" || spec.name == "icp-threshold";
+  return t;
+}
+
+std::string SceneStatus(const SceneResult& r, DatasetKind dataset) {
+  if (r.resumed) return "skipped (done)";
+  if (!r.ok) return "FAILED";
+  std::ostringstream s;
+  if (IsDepthBenchmark(dataset))
+    s << "rel " << std::fixed << std::setprecision(2) << r.depth.absrel;
+  else
+    s << "acc " << std::fixed << std::setprecision(4) << r.reconstruction.acc;
+  return s.str();
+}
+
+std::string DescribeModelEval(const ModelEvalResult& r, const EvalOptions& o) {
+  const fs::path dir = fs::path(o.out_dir) / DatasetName(o.dataset);
+  std::ostringstream s;
+  if (!r.tuning.empty())
+    s << "Test3R consistency |X1 - X2| over the triplets, mean of " << r.tuning.size()
+      << " scenes: before " << r.mean_consistency_before << ", after " << r.mean_consistency_after
+      << " (" << (dir / "ttt.csv").string() << ")\n";
+  s << FormatTable(r.summary) << "wrote " << dir.string()
+    << "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
+  return s.str();
 }
 
 }  // namespace test3r::eval

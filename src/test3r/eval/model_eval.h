@@ -11,6 +11,7 @@
 #include "test3r/eval/runner.h"
 #include "test3r/model/dust3r.h"
 #include "test3r/recon/reconstruct.h"
+#include "test3r/util/options.h"
 
 namespace test3r::eval {
 
@@ -25,6 +26,11 @@ struct ModelEvalOptions {
   // OptionError (load_prompts_dir, save_prompts_dir, ...) for a bad combination or folder.
   void Validate() const;
 };
+
+// root and out (required), the dataset's selection (scenes, max-views, keyframe-every, split,
+// sample-list), icp-threshold, method, resume, and the prompt folders (load-prompts,
+// save-prompts).
+OptionTable EvalOptionTable(EvalOptions* eval, ModelEvalOptions* model);
 
 struct SceneTuning {
   std::string scene;
@@ -46,5 +52,12 @@ ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options,
                               const ModelEvalOptions& model_options,
                               const SceneProgress& progress = {},
                               const recon::ReconstructHooks& hooks = {});
+
+// A scene's outcome in a few words: "acc 0.1234" (Table 1), "rel 0.12" (Table 2), "FAILED",
+// "skipped (done)".
+std::string SceneStatus(const SceneResult& result, DatasetKind dataset);
+
+// The Test3R consistency line (when tuned), the table and the files written under out_dir.
+std::string DescribeModelEval(const ModelEvalResult& result, const EvalOptions& options);
 
 }  // namespace test3r::eval

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "test3r/align/geometry.h"
 #include "test3r/exporter/internal.h"
@@ -358,6 +359,24 @@ size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at:
   AppendPoints(pts3d_2, conf_2, image2.rgb, &cloud);
   io::WritePly((out / "preview.ply").string(), cloud);
   return cloud.size();
+}
+
+OptionTable ExportOptionTable(ExportOptions* o) {
+  return {
+      {"cam-size", &o->cam_size, "camera frustum depth in scene.glb (0 = automatic)"},
+      {"colmap-points", &o->colmap_max_points, "at most this many points in sparse/0/points3D.txt"},
+      {"viewer-points", &o->viewer_points,
+       "at most this many points in viewer.html (a uniform subsample above)"}};
+}
+
+std::string DescribeExport(const ExportSummary& s, const std::string& out) {
+  const bool page = std::find(s.files.begin(), s.files.end(), "viewer.html") != s.files.end();
+  std::ostringstream text;
+  text << "wrote " << s.files.size() << " files to " << out << " (scene.npz, scene.ply " << s.points
+       << " points, scene.glb, cameras.json, sparse/0 with " << s.colmap_points
+       << " points, depth/, conf/, preview/" << (page ? ", viewer.html" : "") << ")\n";
+  if (page) text << "open " << out << "/viewer.html in a browser to see the reconstruction\n";
+  return text.str();
 }
 
 }  // namespace test3r::exporter

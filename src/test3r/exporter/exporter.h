@@ -25,6 +25,7 @@
 
 #include "test3r/align/global_aligner.h"
 #include "test3r/image/image.h"
+#include "test3r/util/options.h"
 
 namespace test3r::exporter {
 
@@ -39,11 +40,18 @@ struct ExportOptions {
   nlohmann::json run_info = nlohmann::json::object();  // the page's panel (recon::DescribeRun)
 };
 
+// cam-size, colmap-points, viewer-points.
+OptionTable ExportOptionTable(ExportOptions* options);
+
 struct ExportSummary {
   std::vector<std::string> files;  // every file written, relative to out_dir
   size_t points = 0;               // masked points (scene.ply / scene.glb)
   size_t colmap_points = 0;
 };
+
+// "wrote N files to OUT (scene.npz, scene.ply P points, ...)" and, with a viewer page, how to
+// open it.
+std::string DescribeExport(const ExportSummary& summary, const std::string& out_dir);
 
 // Pinhole intrinsics; fx = fy at network resolution.
 struct Intrinsics {

@@ -87,6 +87,12 @@ void ModelConfig::SetDefaultDptHooks() {
   dpt.dim_tokens = {enc_embed_dim, dec_embed_dim, dec_embed_dim, dec_embed_dim};
 }
 
+OptionSpec SizeOption(int* size) {
+  return {"size", size,
+          "network input: 0 = the model's own (the long side of its img_size); 224 = upstream's "
+          "square crop; else the long side, a multiple of the patch size"};
+}
+
 InputSize ModelConfig::Input(int requested) const {
   const int size = requested == 0 ? std::max(img_size[0], img_size[1]) : requested;
   const int min_size = InputSize::kMinPatches * patch_size;
@@ -171,6 +177,10 @@ ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& so
                                     {"patch_size", c.patch_size}}) {
     if (value <= 0) Fail(source, ": ", name, " must be positive, got ", value);
   }
+  if (c.img_size[0] <= 0 || c.img_size[1] <= 0 || c.img_size[0] % c.patch_size != 0 ||
+      c.img_size[1] % c.patch_size != 0)
+    Fail(source, ": img_size ", c.img_size[0], "x", c.img_size[1],
+         " is not a positive multiple of patch_size ", c.patch_size);
   if (c.patch_size > InputSize::kMaxSize)
     Fail(source, ": patch_size ", c.patch_size, " is larger than any input (", InputSize::kMaxSize,
          ")");

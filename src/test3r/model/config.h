@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "test3r/util/options.h"
+
 namespace test3r::model {
 
 // Upstream's (mode, vmin, vmax) triplets for the depth and confidence post-processing.
@@ -46,6 +48,9 @@ struct InputSize {
   static constexpr int kMaxSize = 2048;
   static constexpr int kMinPatches = 4;
 };
+
+// The size option of every command that runs the network (ModelConfig::Input reads it).
+OptionSpec SizeOption(int* size);
 
 struct ModelConfig {
   // Defaults are upstream's (AsymmetricCroCo3DStereo + CroCoNet constructor defaults).

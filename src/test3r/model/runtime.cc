@@ -2,8 +2,10 @@
 
 #include <torch/torch.h>
 
+#include <filesystem>
 #include <thread>
 
+#include "test3r/model/weights.h"
 #include "test3r/util/error.h"
 
 namespace test3r::model {
@@ -51,6 +53,54 @@ void PlaceModel(Dust3r& model, const RuntimeOptions& o) {
 c10::Device ModelDevice(Dust3r& model) {
   for (const auto& p : model->parameters()) return p.device();
   return c10::Device(c10::kCPU);
+}
+
+OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
+  OptionTable t{{"device", &o->device, "cpu or cuda"}};
+  if (with_dtype)
+    t.push_back({"dtype", &o->dtype, "fp32, bf16 or fp16 (fp16: CUDA only) for the transformer"});
+  t.push_back({"threads", &o->threads, "LibTorch intra-op threads (0 = all cores)"});
+  return t;
+}
+
+std::vector<std::string> ModelSource::Files() const {
+  namespace fs = std::filesystem;
+  if (weights.empty()) return {random_init};
+  const fs::path w(weights);
+  std::error_code ec;
+  if (fs::is_directory(w, ec))
+    return {(w / "model.safetensors").string(), (w / "config.json").string()};
+  // A tensor file reads the config.json beside it.
+  const fs::path parent = w.parent_path().empty() ? "." : w.parent_path();
+  return {weights, (parent / "config.json").string()};
+}
+
+std::string ModelSource::Label() const {
+  if (weights.empty()) return "random-init";
+  std::filesystem::path p(weights);
+  if (p.filename() == "model.safetensors" || p.filename().empty()) p = p.parent_path();
+  return p.stem().string();
+}
+
+std::string ModelSource::Description() const {
+  return weights.empty() ? "random-init " + random_init + " seed " + std::to_string(seed) : weights;
+}
+
+Dust3r MakeModel(const ModelSource& s, const RuntimeOptions& runtime) {
+  ApplyThreads(runtime);
+  ResolveDevice(runtime);
+  ResolveDtype(runtime);
+  if (!s.weights.empty() && !s.random_init.empty())
+    Fail("give the weights or a config for random weights, not both");
+  Dust3r net{nullptr};
+  if (!s.weights.empty())
+    net = LoadModel(s.weights);
+  else if (!s.random_init.empty())
+    net = RandomModel(ReadConfigFile(s.random_init), s.seed);
+  else
+    Fail("no model: give the weights, or a config.json to build with random weights");
+  PlaceModel(net, runtime);
+  return net;
 }
 
 }  // namespace test3r::model

@@ -5,9 +5,12 @@
 #include <ATen/core/Tensor.h>
 #include <c10/core/Device.h>
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "test3r/model/dust3r.h"
+#include "test3r/util/options.h"
 
 namespace test3r::model {
 
@@ -26,6 +29,25 @@ c10::Device ResolveDevice(const RuntimeOptions& options);
 c10::Device ModelDevice(Dust3r& model);
 at::ScalarType ResolveDtype(const RuntimeOptions& options);
 void ApplyThreads(const RuntimeOptions& options);
+
+// device, dtype (unless the command has no dtype choice) and threads.
+OptionTable RuntimeOptionTable(RuntimeOptions* options, bool with_dtype = true);
+
+// Where a model comes from: a checkpoint (a folder with model.safetensors + config.json, a tensor
+// file, or an official .pth), or a config.json built with random weights.
+struct ModelSource {
+  std::string weights;
+  std::string random_init;
+  uint64_t seed = 0;  // of random_init
+  // Every file loading the model may read: outputs must not be one of them (CheckNotAnInput).
+  std::vector<std::string> Files() const;
+  // "test3r_small" for models/test3r_small (or its model.safetensors); "random-init".
+  std::string Label() const;
+  // The weights' path, or "random-init CONFIG seed S".
+  std::string Description() const;
+};
+// Checks the runtime options (threads, device, dtype), loads or builds the model and places it.
+Dust3r MakeModel(const ModelSource& source, const RuntimeOptions& runtime);
 
 // Moves the model to the device and casts the transformer to the dtype (heads stay float32).
 void PlaceModel(Dust3r& model, const RuntimeOptions& options);

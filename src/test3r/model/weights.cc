@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <iomanip>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -244,6 +245,37 @@ void SaveModel(Dust3r& model, const std::string& dir, bool half_precision) {
   io::SaveSafetensors((fs::path(dir) / "model.safetensors").string(), tensors, {{"format", "pt"}});
   nlohmann::json j = model->config().ToJson();
   WriteFileAtomic((fs::path(dir) / "config.json").string(), io::DumpJsonWithInfinity(j) + "\n");
+}
+
+std::string DescribeModel(Dust3r& model, const std::string& dtype, int64_t prompt_length) {
+  const ModelConfig& config = model->config();
+  const ParameterCounts c = CountParameters(*model);
+  std::ostringstream s;
+  const auto row = [&s](const char* name, int64_t n, const std::string& note) {
+    std::ostringstream millions;
+    millions << std::fixed << std::setprecision(2) << n / 1e6 << "M";
+    s << "  " << std::left << std::setw(12) << name << std::right << std::setw(10) << millions.str()
+      << (note.empty() ? "" : "  " + note) << "\n";
+  };
+  s << "architecture: " << config.Summary() << "\n"
+    << "depth mode:   " << config.depth_mode.mode
+    << ", conf mode: " << (config.conf_mode ? config.conf_mode->mode : "none") << "\n"
+    << "dtype:        " << dtype << "\n"
+    << "parameters (aliased tensors counted once):\n";
+  row("patch embed", c.patch_embed, "");
+  row("encoder", c.encoder, "");
+  row("decoders", c.decoder, "");
+  row("head 1", c.head1, "");
+  row("head 2", c.head2, "");
+  row("other", c.other, "(mask token)");
+  row("total", c.total(), "(" + std::to_string(c.total()) + ")");
+  const int64_t deep = config.enc_depth * prompt_length * config.enc_embed_dim;
+  const int64_t shallow = prompt_length * config.enc_embed_dim;
+  s << "Test3R prompts (Np = " << prompt_length
+    << ", tuned at test time, not in the checkpoint):\n";
+  row("deep", deep, "(" + std::to_string(deep) + ")");
+  row("shallow", shallow, "(" + std::to_string(shallow) + ")");
+  return s.str();
 }
 
 }  // namespace test3r::model

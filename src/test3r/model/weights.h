@@ -41,4 +41,8 @@ ModelConfig ReadConfigFile(const std::string& path);
 // Saves weights as safetensors + config.json in `dir` (atomically), loadable by LoadModel.
 void SaveModel(Dust3r& model, const std::string& dir, bool half_precision = false);
 
+// What `test3r inspect` prints: the architecture, modes, stored dtype, parameter counts per part
+// and the size of Test3R's deep and shallow prompts of `prompt_length` tokens.
+std::string DescribeModel(Dust3r& model, const std::string& dtype, int64_t prompt_length);
+
 }  // namespace test3r::model

@@ -135,4 +135,41 @@ std::string FormatAlignment(const std::vector<AlignmentRow>& rows) {
   return out.str();
 }
 
+OptionTable SceneBenchOptionTable(SceneBenchOptions* o) {
+  return {model::SizeOption(&o->size),
+          {"min-images", &o->min_images, "smallest n", "images"},
+          {"max-images", &o->max_images, "largest n"},
+          {"batch-size", &o->batch_size, "pairs per decoder batch", "inference.batch_size"},
+          {"ga-iters", &o->ga_iters, "timed alignment iterations per configuration", "ga_iters"},
+          {"ga", &o->ga_configs, "alignment configurations N:GRAPH"},
+          {"skip-inference", &o->skip_inference, "alignment only (no network needed)"},
+          {"skip-ga", &o->skip_ga, "inference only"}};
+}
+
+void RunSceneBench(const SceneBenchOptions& o, const model::RuntimeOptions& runtime,
+                   const std::function<model::Dust3r()>& make_model, std::ostream& s) {
+  model::ApplyThreads(runtime);
+  model::ResolveDtype(runtime);
+  s << "threads: " << at::get_num_threads() << "\n";
+  if (!o.skip_inference) {
+    model::Dust3r net = make_model();
+    const model::InputSize input = net->config().Input(o.size);
+    const int64_t w = input.size, h = input.LandscapeHeight();
+    s << "inference, complete graph, " << w << "x" << h << ", batch " << o.batch_size << ", "
+      << runtime.dtype << " on " << runtime.device << "\n"
+      << std::flush
+      << FormatSceneInference(
+             TimeSceneInference(net, h, w, o.min_images, o.max_images, o.batch_size));
+  }
+  if (o.skip_ga) return;
+  const c10::Device device = model::ResolveDevice(runtime);
+  const int w = 512, h = 384;
+  s << "global alignment, " << w << "x" << h << ", synthetic predictions, " << o.ga_iters
+    << " iterations after the MST init, on " << runtime.device << "\n";
+  std::vector<AlignmentRow> rows;
+  for (const std::string& spec : o.ga_configs)
+    rows.push_back(TimeAlignment(spec, h, w, o.ga_iters, device));
+  s << FormatAlignment(rows);
+}
+
 }  // namespace test3r::perf

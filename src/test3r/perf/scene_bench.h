@@ -6,11 +6,15 @@
 
 #include <c10/core/Device.h>
 
+#include <functional>
+#include <ostream>
 #include <string>
 #include <vector>
 
 #include "test3r/model/dust3r.h"
+#include "test3r/model/runtime.h"
 #include "test3r/recon/inference.h"
+#include "test3r/util/options.h"
 
 namespace test3r::perf {
 
@@ -41,5 +45,21 @@ AlignmentRow TimeAlignment(const std::string& spec, int64_t height, int64_t widt
 // The tables `test3r bench-scene` prints.
 std::string FormatSceneInference(const std::vector<SceneInferenceRow>& rows);
 std::string FormatAlignment(const std::vector<AlignmentRow>& rows);
+
+struct SceneBenchOptions {
+  int size = 0;  // the network input (model::ModelConfig::Input)
+  int min_images = 2, max_images = 8;
+  int batch_size = 8;
+  int ga_iters = 20;
+  std::vector<std::string> ga_configs = {"4:complete", "8:complete", "16:swin-4"};
+  bool skip_inference = false, skip_ga = false;
+};
+// size, min-images, max-images, batch-size, ga-iters, ga, skip-inference, skip-ga.
+OptionTable SceneBenchOptionTable(SceneBenchOptions* options);
+
+// Both benchmarks, printed to `out` as each finishes (threads applied from `runtime` first);
+// `make_model` runs only for the inference part. The alignment runs at 512x384.
+void RunSceneBench(const SceneBenchOptions& options, const model::RuntimeOptions& runtime,
+                   const std::function<model::Dust3r()>& make_model, std::ostream& out);
 
 }  // namespace test3r::perf

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <iomanip>
+#include <sstream>
 #include <utility>
 
 #include "test3r/align/clean_pointcloud.h"
@@ -146,6 +148,11 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
   const int sources = !input.paths.empty() + input.predictions.has_value() +
                       (!input.images.empty() && !input.predictions);
   if (sources != 1) Fail("reconstruct: give image files, images or pair predictions (one of them)");
+  // A lone image is duplicated as upstream does, but Test3R's triplets need two real views.
+  if (o.ttt && !input.predictions && std::max(input.paths.size(), input.images.size()) < 2)
+    Fail(
+        "Test3R needs at least two images (each triplet pairs a reference with other views), got "
+        "1");
   ReconstructResult r;
   auto start = Clock::now();
   if (input.predictions) {
@@ -197,6 +204,70 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
   r.scene = Align(r.predictions, r.images, o, ga, hooks.alignment_progress, &r.used_pair_viewer);
   r.seconds.alignment = Since(start);
   return r;
+}
+
+OptionTable AlignmentOptionTable(ReconstructOptions* o, bool scene) {
+  align::GlobalAlignOptions& a = o->align;
+  OptionTable t{
+      {"niter", &a.niter, "global-alignment iterations", "align.niter"},
+      {"schedule", &a.schedule, "learning-rate schedule: cosine or linear", "align.schedule"},
+      {"lr", &a.lr, "Adam learning rate", "align.lr"},
+      {"focal", &o->focal,
+       "known focal in network pixels for every image, not optimised (0 = estimate)"}};
+  if (!scene) return t;
+  Append(&t,
+         {{"min-conf-thr", &a.min_conf_thr,
+           "confidence threshold of the masks (PnP pixels, exported points)", "align.min_conf_thr"},
+          {"clean-depth", &o->clean_depth,
+           "lower the confidence of points in front of more confident views (upstream "
+           "clean_pointcloud)"},
+          {"mask-sky", &o->mask_sky, "drop sky pixels (upstream's HSV sky segmentation)"}});
+  return t;
+}
+
+OptionTable PairingOptionTable(ReconstructOptions* o) {
+  return {
+      {"scene-graph", &o->scene_graph,
+       "complete, swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I", "scene_graph"},
+      {"batch-size", &o->inference.batch_size, "pairs per decoder batch", "inference.batch_size"}};
+}
+
+std::string DescribeScene(const align::Scene& scene, bool pair_viewer) {
+  std::ostringstream s;
+  if (pair_viewer)
+    s << "alignment: pair viewer (two images, no optimisation)\n";
+  else
+    s << "alignment: " << scene.loss_curve.size() << " iterations, final loss "
+      << std::setprecision(8) << scene.final_loss << "\n";
+  const at::Tensor f = scene.focals.detach().cpu().to(torch::kFloat64);
+  s << "focals (network pixels):";
+  for (int64_t i = 0; i < f.size(0); ++i)
+    s << " " << std::fixed << std::setprecision(2) << f[i].item<double>();
+  s << "\n";
+  if (!torch::isfinite(scene.poses_c2w).all().item<bool>() ||
+      !torch::isfinite(f).all().item<bool>())
+    s << "warning: the alignment gave non-finite cameras (degenerate predictions, e.g. points "
+         "behind the cameras); the exports hold NaNs\n";
+  return s.str();
+}
+
+std::string DescribeInference(const ReconstructResult& r, const ReconstructOptions& o,
+                              size_t inputs) {
+  std::ostringstream s;
+  bool same_size = true;
+  for (const auto& im : r.images)
+    same_size = same_size && im.height == r.images[0].height && im.width == r.images[0].width;
+  s << "images: " << inputs << (inputs == 1 ? " (duplicated)" : "");
+  if (same_size)
+    s << ", " << r.images[0].width << "x" << r.images[0].height << " at the network\n";
+  else
+    s << ", mixed sizes (pairs run one at a time)\n";
+  if (r.tuning) s << ttt::DescribeTuning(*r.tuning, *o.ttt);
+  s << "pairs: " << r.pairs.size() << " (" << o.scene_graph << ", symmetrised); encoder ran "
+    << r.inference.images_encoded << " images in " << r.inference.encoder_batches
+    << " batches, decoder " << r.inference.pairs_decoded << " pairs in "
+    << r.inference.decoder_batches << " batches\n";
+  return s.str();
 }
 
 }  // namespace test3r::recon

@@ -21,6 +21,7 @@
 #include "test3r/recon/inference.h"
 #include "test3r/recon/known_cameras.h"
 #include "test3r/ttt/tuner.h"
+#include "test3r/util/options.h"
 
 namespace test3r::recon {
 
@@ -48,6 +49,12 @@ struct ReconstructOptions {
   // OptionError (library names: size, scene_graph, focal, align.niter, ...) for a bad value.
   void Validate() const;
 };
+
+// The global optimiser's options (niter, schedule, lr, focal); with `scene`, also those of a full
+// reconstruction's masks and clean-up (min-conf-thr, clean-depth, mask-sky).
+OptionTable AlignmentOptionTable(ReconstructOptions* options, bool scene);
+// How images are paired and batched (scene-graph, batch-size).
+OptionTable PairingOptionTable(ReconstructOptions* options);
 
 // What a scene is reconstructed from: exactly one of image files, prepared images, or saved pair
 // predictions (then `images` optionally describes the views: paths, sizes, pixels for colours).
@@ -98,6 +105,13 @@ std::vector<image::Image> LoadImages(const std::vector<std::string>& paths,
 // (pair viewer, or iterations and final loss), seconds per stage, Test3R's settings and
 // consistency before and after.
 nlohmann::json DescribeRun(const ReconstructResult& result, const ReconstructOptions& options);
+// "alignment: N iterations, final loss L" (or the pair viewer) and the focals, one per line; a
+// warning line when the cameras are not finite.
+std::string DescribeScene(const align::Scene& scene, bool pair_viewer);
+// What the inference ran on `inputs` images: their size, the tuning, pairs, encoder and decoder
+// batches.
+std::string DescribeInference(const ReconstructResult& result, const ReconstructOptions& options,
+                              size_t inputs);
 
 // The whole pipeline. `net` may be null only for saved predictions. A single image is duplicated
 // as upstream does. Nothing is written to disk.

@@ -154,4 +154,14 @@ void WriteDataset(const SynthOptions& options, const std::string& out_dir,
   });
 }
 
+OptionTable SynthOptionTable(SynthOptions* o) {
+  return {{"scenes", &o->scenes, "number of scenes"},
+          {"views", &o->views, "views per scene"},
+          {"seed", &o->seed, "random seed (same seed, same files)"},
+          {"width", &o->width, "image width"},
+          {"height", &o->height, "image height"},
+          {"antialias", &o->antialias, "RGB samples per pixel along each axis"},
+          {"threads", &o->threads, "rendering threads (0 = all cores)"}};
+}
+
 }  // namespace test3r::synth

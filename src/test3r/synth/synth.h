@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "test3r/util/options.h"
+
 namespace test3r::synth {
 
 enum class Style {
@@ -94,6 +96,10 @@ struct SynthOptions {
   int antialias = 2;  // RGB samples per pixel along each axis (depth is the pixel centre's)
   int threads = 0;    // rendering threads; 0 = all cores
 };
+
+// scenes, views, seed, width, height, antialias, threads (style and focal range are parsed by the
+// caller: ParseStyle).
+OptionTable SynthOptionTable(SynthOptions* options);
 
 // The procedural scene and cameras of scene `index` of a dataset: a pure function of (seed, index).
 SceneSpec MakeScene(uint64_t seed, int index, Style style);

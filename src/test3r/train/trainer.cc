@@ -16,6 +16,7 @@
 #include "test3r/model/weights.h"
 #include "test3r/train/loss.h"
 #include "test3r/util/error.h"
+#include "test3r/util/format.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/memory.h"
 
@@ -232,6 +233,34 @@ std::string PlotLossPng(const std::vector<StepLog>& log) {
   std::vector<uchar> png;
   cv::imencode(".png", img, png);
   return std::string(png.begin(), png.end());
+}
+
+OptionTable TrainOptionTable(TrainOptions* o) {
+  OptionTable t{{"out", &o->out_dir, "output directory (weights, loss.csv, loss.png)"},
+                {"steps", &o->steps, "optimiser steps"},
+                {"batch", &o->batch, "pairs per step"},
+                {"lr", &o->lr, "peak learning rate"},
+                {"min-lr", &o->min_lr, "final learning rate of the cosine"},
+                {"warmup", &o->warmup_steps, "linear warm-up steps"},
+                {"weight-decay", &o->weight_decay, "AdamW weight decay (matrices only)"},
+                {"alpha", &o->alpha, "ConfLoss alpha"},
+                {"seed", &o->seed, "pair-sampling seed"},
+                {"save-every", &o->save_every, "steps between checkpoints"},
+                {"half", &o->half_precision, "store the final weights as float16"}};
+  t[0].required = true;
+  return t;
+}
+
+std::string DescribeTraining(const TrainResult& r, const TrainOptions& o) {
+  double tail = 0;
+  const size_t n = std::min<size_t>(100, r.log.size());
+  for (size_t i = r.log.size() - n; i < r.log.size(); ++i) tail += r.log[i].loss;
+  std::ostringstream s;
+  s << "trained steps " << r.first_step + 1 << ".." << o.steps << " in "
+    << FormatSeconds(r.log.empty() ? 0 : r.log.back().seconds) << "; mean loss of the last " << n
+    << " steps " << (n > 0 ? tail / n : 0) << "\nwrote " << o.out_dir
+    << "/{model.safetensors,config.json,loss.csv,loss.png}\n";
+  return s.str();
 }
 
 }  // namespace test3r::train

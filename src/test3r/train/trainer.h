@@ -17,6 +17,7 @@
 
 #include "test3r/model/dust3r.h"
 #include "test3r/train/pairs.h"
+#include "test3r/util/options.h"
 
 namespace test3r::train {
 
@@ -37,6 +38,9 @@ struct TrainOptions {
   // Learning rate at a (0-based) step.
   double LearningRate(int step) const;
 };
+
+// out (required), steps, batch, lr, min-lr, warmup, weight-decay, alpha, seed, save-every, half.
+OptionTable TrainOptionTable(TrainOptions* options);
 
 struct StepLog {
   int step = 0;  // 1-based
@@ -60,5 +64,8 @@ std::string PlotLossPng(const std::vector<StepLog>& log);
 
 // The losses of loss.csv (for resume, and for tests).
 std::vector<StepLog> ReadLossCsv(const std::string& path);
+
+// "trained steps A..B in T; mean loss of the last N steps L" and the files written.
+std::string DescribeTraining(const TrainResult& result, const TrainOptions& options);
 
 }  // namespace test3r::train

@@ -2,6 +2,9 @@
 
 #include <torch/torch.h>
 
+#include <iomanip>
+#include <sstream>
+
 #include "test3r/util/error.h"
 
 namespace test3r::ttt {
@@ -84,6 +87,10 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   if (o.epochs < 1) FailOption("ttt.epochs", o.epochs, "must be >= 1");
   if (o.accum < 1) FailOption("ttt.accum", o.accum, "must be >= 1");
   if (!(o.lr > 0)) FailOption("ttt.lr", o.lr, "must be > 0");
+  if (o.prompt_length < 1) FailOption("ttt.prompt_length", o.prompt_length, "must be >= 1");
+  if (images.size() < 2)
+    Fail("Test3R needs at least two images (each triplet pairs a reference with other views), got ",
+         images.size());
   FreezeWeights(model);
   model->eval();
   const auto& c = model->config();
@@ -140,6 +147,49 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   result.prompts = prompts;
   if (o.report_consistency) result.consistency_after = MeanConsistency(model, images, triplets);
   return result;
+}
+
+TuneOptions TuneRequest::Resolve() const {
+  TuneOptions o = options;
+  o.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
+  o.order = model::ParsePromptOrder(order);
+  o.loss = ParseConsistencyLoss(loss);
+  return o;
+}
+
+OptionTable TuneOptionTable(TuneRequest* r) {
+  TuneOptions& o = r->options;
+  OptionTable t{
+      {"lr", &o.lr, "AdamW learning rate (paper: 7Scenes 1e-5, NRGBD 8e-5, DTU 4e-5, ETH3D 1e-5)",
+       "ttt.lr"},
+      {"epochs", &o.epochs, "passes over the triplet set", "ttt.epochs"},
+      {"accum", &o.accum, "triplets per optimiser step (loss divided by it)", "ttt.accum"},
+      {"prompt-length", &o.prompt_length, "prompt tokens per layer (Np)", "ttt.prompt_length"},
+      {"shallow", &r->shallow, "Test3R-S: one prompt set before the first layer only"},
+      {"prompt-order", &r->order, "paper, or official (the Test3R repository's insertion order)"},
+      {"ttt-loss", &r->loss,
+       "l1 (the paper's, on raw pointmaps) or scale-invariant (each pointmap over its mean "
+       "distance first, so shrinking both does not pay)",
+       "ttt.loss"},
+      {"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
+       "ttt.max_triplets"},
+      {"distinct-sources", &o.triplets.distinct_sources, "drop triplets with src1 == src2"},
+      {"seed", &o.triplets.seed, "seed of the triplet subset and shuffles", "ttt.seed"}};
+  for (OptionSpec& spec : t)
+    spec.prefixable =
+        spec.name == "lr" || spec.name == "epochs" || spec.name == "accum" || spec.name == "seed";
+  return t;
+}
+
+std::string DescribeTuning(const TuneResult& r, const TuneOptions& o) {
+  std::ostringstream s;
+  for (const auto& e : r.epochs)
+    s << "epoch " << e.epoch + 1 << ": mean loss " << std::setprecision(5) << e.mean_loss
+      << " over " << r.num_triplets << " triplets, " << e.steps << " steps\n";
+  if (o.report_consistency)
+    s << "consistency |X1 - X2| over the triplet set: before " << std::setprecision(5)
+      << r.consistency_before << ", after " << r.consistency_after << "\n";
+  return s.str();
 }
 
 }  // namespace test3r::ttt

@@ -13,6 +13,7 @@
 #include "test3r/model/dust3r.h"
 #include "test3r/model/prompts.h"
 #include "test3r/ttt/triplets.h"
+#include "test3r/util/options.h"
 
 namespace test3r::ttt {
 
@@ -44,6 +45,18 @@ struct TuneOptions {
   static double DatasetLearningRate(const std::string& dataset);
 };
 
+// Tuning options as a user states them: the variant, order and loss by name (front ends).
+struct TuneRequest {
+  TuneOptions options;
+  bool shallow = false;
+  std::string order = "paper";
+  std::string loss = "l1";
+  TuneOptions Resolve() const;  // Error naming a bad order or loss
+};
+// lr, epochs, accum and seed are prefixable: a front end that also has the alignment's lr puts a
+// prefix before them (the CLI's ttt-); OptionError keys are ttt.<name>.
+OptionTable TuneOptionTable(TuneRequest* request);
+
 struct EpochSummary {
   int epoch = 0;
   double mean_loss = 0;  // running mean of the training losses during the epoch
@@ -61,6 +74,9 @@ struct TuneResult {
 
 // (triplets done, total, running loss)
 using TuneProgress = std::function<void(int, int, double)>;
+
+// The per-epoch losses and (if reported) the consistency before and after, one per line.
+std::string DescribeTuning(const TuneResult& result, const TuneOptions& options);
 
 // images: one [1,3,H,W] tensor per view (already on the model's device). Fresh zero prompts and a
 // fresh optimiser for every call (i.e. per scene). The model's own weights are frozen

@@ -1,8 +1,11 @@
 #include "test3r/viewer/viewer.h"
 
+#include <spawn.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <numeric>
 
 #include "test3r/util/error.h"
@@ -12,6 +15,8 @@
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
 #error "the page reads the arrays as little-endian; add byte swapping for this target"
 #endif
+
+extern char** environ;
 
 namespace test3r::viewer {
 
@@ -224,9 +229,9 @@ void ReplaceOnce(std::string& text, const std::string& placeholder, const std::s
 
 std::string Page(json data, const std::string& title) {
   std::string html(detail::AssetBytes("page.html"));
-  // In reverse order of the placeholders in the template (TITLE, MODULES, DATA), so that the first match of each is the
-  // template's own even when an inserted value holds the text of a placeholder.
-  // Invalid UTF-8 in names or run info is replaced rather than failing the export.
+  // In reverse order of the placeholders in the template (TITLE, MODULES, DATA), so that the first
+  // match of each is the template's own even when an inserted value holds the text of a
+  // placeholder. Invalid UTF-8 in names or run info is replaced rather than failing the export.
   ReplaceOnce(html, "{{DATA}}",
               detail::EscapeForScript(data.dump(-1, ' ', false, json::error_handler_t::replace)));
   ReplaceOnce(html, "{{MODULES}}", ModuleTextareas());
@@ -295,6 +300,22 @@ std::string ComparisonHtml(const ComparisonPage& page, const ViewerOptions& opti
 void WriteComparisonHtml(const std::string& path, const ComparisonPage& page,
                          const ViewerOptions& options) {
   WriteFileAtomic(path, ComparisonHtml(page, options));
+}
+
+std::string FindPage(const std::string& dir) {
+  namespace fs = std::filesystem;
+  for (const char* name : {"index.html", "viewer.html"}) {
+    const fs::path page = fs::path(dir) / name;
+    if (fs::is_regular_file(page)) return fs::absolute(page).lexically_normal().string();
+  }
+  Fail(dir, ": no viewer.html or index.html (written by reconstruct, align and demo)");
+}
+
+void OpenInBrowser(const std::string& path) {
+  pid_t pid = 0;
+  char* argv[] = {const_cast<char*>("xdg-open"), const_cast<char*>(path.c_str()), nullptr};
+  if (posix_spawnp(&pid, "xdg-open", nullptr, nullptr, argv, environ) != 0)
+    Fail("cannot open a browser (no xdg-open): open ", path, " yourself");
 }
 
 }  // namespace test3r::viewer

@@ -92,4 +92,10 @@ std::string ComparisonHtml(const ComparisonPage& page, const ViewerOptions& opti
 void WriteComparisonHtml(const std::string& path, const ComparisonPage& page,
                          const ViewerOptions& options = {});
 
+// The page of an output folder: its index.html (demo) or viewer.html (reconstruct, align), as an
+// absolute path; an Error naming the folder when it has neither.
+std::string FindPage(const std::string& dir);
+// Starts the desktop's browser on `path` (xdg-open) without waiting; an Error when there is none.
+void OpenInBrowser(const std::string& path);
+
 }  // namespace test3r::viewer
