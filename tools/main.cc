@@ -21,7 +21,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    std::cerr << "test3r: error: " << e.what() << " (see --help)\n";  // one line, not CLI11's two
+    return e.get_exit_code();
   } catch (const test3r::OptionError& e) {
     std::cerr << "test3r: error: " << e.Message(test3r::cli::FlagFor(app, e.option())) << "\n";
     return 1;

@@ -2,7 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "cli_testing.h"
 #include "test3r/util/fs.h"
@@ -63,6 +67,22 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   EXPECT_FALSE(fs::exists(dir + "/bad/model.safetensors"));
   r = Cli("train --data " + dir + "/data --out " + dir + "/bad");
   EXPECT_NE(r.err.find("exactly one of --config and --init"), std::string::npos) << r.err;
+  // fp16 has no CPU kernels; an empty dataset folder; a patch size that does not divide img_size.
+  fs::create_directories(dir + "/empty");
+  std::string bad_patch = kTinyConfig;
+  bad_patch.replace(bad_patch.find("\"patch_size\": 16"), 17, "\"patch_size\": 12");
+  WriteFileAtomic(dir + "/patch12.json", bad_patch);
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--data " + dir + "/data --config " + dir + "/tiny.json --dtype fp16", "fp16"},
+           {"--data " + dir + "/empty --config " + dir + "/tiny.json", dir + "/empty"},
+           {"--data " + dir + "/data --config " + dir + "/patch12.json",
+            "img_size 48x64 is not a positive multiple of patch_size 12"}}) {
+    r = Cli("train " + args + " --out " + dir + "/bad --steps 1");
+    EXPECT_NE(r.rc, 0) << args;
+    EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(dir + "/bad")) << args;
+  }
   r = RunCli("view " + dir + "/demo");
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("/demo/index.html"), std::string::npos) << r.out;

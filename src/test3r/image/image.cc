@@ -1,14 +1,18 @@
 #include "test3r/image/image.h"
 
+#include <fcntl.h>
 #include <torch/torch.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -131,6 +135,33 @@ Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
   return out;
 }
 
+// libpng and libjpeg print their own complaints about a corrupt file on stderr; the Error thrown
+// for it says it once.
+class QuietStderr {
+ public:
+  QuietStderr() : lock_(Mutex()) {
+    std::fflush(stderr);
+    saved_ = ::dup(STDERR_FILENO);
+    const int null = ::open("/dev/null", O_WRONLY);
+    if (saved_ >= 0 && null >= 0) ::dup2(null, STDERR_FILENO);
+    if (null >= 0) ::close(null);
+  }
+  ~QuietStderr() {
+    std::fflush(stderr);
+    if (saved_ >= 0) ::dup2(saved_, STDERR_FILENO), ::close(saved_);
+  }
+  QuietStderr(const QuietStderr&) = delete;
+  QuietStderr& operator=(const QuietStderr&) = delete;
+
+ private:
+  static std::mutex& Mutex() {
+    static std::mutex m;
+    return m;
+  }
+  std::lock_guard<std::mutex> lock_;
+  int saved_ = -1;
+};
+
 }  // namespace
 
 cv::Mat ReadRgb(const std::string& path) {
@@ -143,6 +174,7 @@ cv::Mat ReadRgb(const std::string& path) {
   try {
     // IMREAD_COLOR applies the EXIF orientation, drops alpha, replicates grayscale and expands
     // palettes, which is what exif_transpose(...).convert('RGB') does.
+    const QuietStderr quiet;
     bgr = cv::imread(path, cv::IMREAD_COLOR);
   } catch (const cv::Exception& e) {
     Fail("cannot read image ", path, ": ", e.err);

@@ -31,7 +31,7 @@ struct Image {
 // Decodes an image file to CV_8UC3 RGB like upstream's
 // exif_transpose(PIL.Image.open(path)).convert('RGB'): EXIF orientation applied, alpha dropped
 // (not composited), grayscale replicated, palette expanded. Error naming the file when it is
-// missing or cannot be decoded.
+// missing or cannot be decoded; the decoders' own messages are kept off stderr.
 cv::Mat ReadRgb(const std::string& path);
 
 // How views are resized and cropped for the network (model::ModelConfig::Input decides size and

@@ -76,6 +76,10 @@ TEST(ModelConfig, FuzzerFindingsAreOneLineErrors) {
   EXPECT_NE(with("img_size", {"a", 2}).find("'img_size'"), std::string::npos);
   EXPECT_NE(with("img_size", 1e30).find("'img_size'"), std::string::npos);
   EXPECT_NE(with("patch_size", 1 << 30).find("patch_size"), std::string::npos);
+  // The model's own input must split into patches (a config trained at 128x96 with patch 12).
+  EXPECT_NE(
+      with("patch_size", 12).find("img_size 224x224 is not a positive multiple of patch_size 12"),
+      std::string::npos);
   for (double ratio : {1e300, -1.0, 0.0, std::numeric_limits<double>::quiet_NaN(), 1e-9})
     EXPECT_NE(with("mlp_ratio", ratio).find("mlp_ratio"), std::string::npos) << ratio;
   // dec_depth * 3 overflowed an int in the DPT hooks; the hooks are now computed in 64 bits.

@@ -7,6 +7,7 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -56,6 +57,18 @@ void WriteFileAtomic(const std::string& path, const std::string& bytes) {
   });
 }
 
+namespace {
+// Creates and removes a probe directory: access(W_OK) says yes to root on read-only or virtual
+// file systems (/proc, a read-only mount) where the run would fail only at its end.
+bool CanCreateIn(const std::filesystem::path& dir) {
+  if (::access(dir.c_str(), W_OK | X_OK) != 0) return false;
+  std::string probe = (dir / ".test3r-write-check-XXXXXX").string();
+  if (::mkdtemp(probe.data()) == nullptr) return false;
+  ::rmdir(probe.c_str());
+  return true;
+}
+}  // namespace
+
 void CheckOutputDirectory(const std::string& dir) {
   namespace fs = std::filesystem;
   std::error_code ec;
@@ -64,7 +77,7 @@ void CheckOutputDirectory(const std::string& dir) {
   if (fs::exists(p, ec) && !fs::is_directory(p, ec)) Fail("cannot create output directory ", dir);
   while (!fs::exists(p, ec) && p.has_parent_path() && p.parent_path() != p) p = p.parent_path();
   if (!fs::is_directory(p, ec)) Fail("cannot create output directory ", dir);
-  if (::access(p.c_str(), W_OK | X_OK) != 0) Fail("output directory ", dir, " is not writable");
+  if (!CanCreateIn(p)) Fail("output directory ", dir, " is not writable");
 }
 
 void CheckOutputFile(const std::string& path, const std::string& what) {
@@ -75,8 +88,7 @@ void CheckOutputFile(const std::string& path, const std::string& what) {
   if (fs::is_directory(p, ec)) Fail(what, " ", path, ": is a directory");
   const fs::path dir = p.parent_path();
   if (!fs::is_directory(dir, ec)) Fail(what, " ", path, ": no directory ", dir.string());
-  if (::access(dir.c_str(), W_OK | X_OK) != 0)
-    Fail(what, " ", path, ": directory ", dir.string(), " is not writable");
+  if (!CanCreateIn(dir)) Fail(what, " ", path, ": directory ", dir.string(), " is not writable");
 }
 
 MappedFile::MappedFile(const std::string& path) : path_(path) {
