@@ -70,7 +70,7 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   // fp16 has no CPU kernels; an empty dataset folder; a patch size that does not divide img_size.
   fs::create_directories(dir + "/empty");
   std::string bad_patch = kTinyConfig;
-  bad_patch.replace(bad_patch.find("\"patch_size\": 16"), 17, "\"patch_size\": 12");
+  bad_patch.replace(bad_patch.find("\"patch_size\": 16"), 16, "\"patch_size\": 12");
   WriteFileAtomic(dir + "/patch12.json", bad_patch);
   for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
            {"--data " + dir + "/data --config " + dir + "/tiny.json --dtype fp16", "fp16"},

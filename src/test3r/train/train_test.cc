@@ -3,7 +3,11 @@
 
 #include <filesystem>
 #include <iostream>
+#include <random>
+#include <utility>
+#include <vector>
 
+#include "test3r/eval/metrics.h"
 #include "test3r/model/weights.h"
 #include "test3r/synth/synth.h"
 #include "test3r/train/loss.h"
@@ -178,46 +182,63 @@ TEST(Train, RejectsBadOptions) {
   EXPECT_THROW(Train(net, data, o, /*resume=*/true), Error);  // no checkpoint there
 }
 
-// The committed demo model (models/test3r_small) predicts the geometry of unseen scenes of its
-// training style: normalised pointmap errors 0.23 (view 1) and 0.38 (view 2, in camera 1) when
-// this test was written, against 1.4 for a random model of the same architecture.
-TEST(BundledModel, PredictsUnseenInDomainScenes) {
+// The committed demo model (models/test3r_small) predicts the depth of unseen scenes of its
+// training style: each pair's view-1 depth, median-scaled to the ground truth, against a constant
+// depth (the "no skill" reference) and a random model of the same architecture. Scenes rendered
+// here at the model's native size, seeds never used for training. When this test was written the
+// model scored 0.217 against the constant's 0.418 (0.52x): a regression guard at 0.6x, short of
+// issue 11's target of 0.5x, which this model does not reach (docs/results.md).
+TEST(BundledModel, BeatsConstantDepthOnUnseenInDomainScenes) {
   const char* source = std::getenv("TEST3R_SOURCE_DIR");
   if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
   const std::string model_dir = std::string(source) + "/models/test3r_small";
   if (!std::filesystem::exists(model_dir + "/model.safetensors"))
     GTEST_SKIP() << "no " << model_dir;
+  const model::ModelConfig config = model::ReadConfigFile(model_dir + "/config.json");
+  const model::InputSize input = config.Input();
   const std::string dir = testing::MakeTempDir("bundled_model");
   synth::SynthOptions o;
-  o.scenes = 2;
+  o.scenes = 3;
   o.views = 3;
-  o.seed = 11;  // training used data seed 1
+  o.seed = 9001;  // training used data seed 1
+  o.width = input.size;
+  o.height = input.LandscapeHeight();
   synth::WriteDataset(o, dir);
   eval::DatasetOptions d;
   d.root = dir;
-  d.size = 128;
-  d.patch_size = 16;
+  d.size = input.size;
+  d.patch_size = input.patch_size;
   const PairSampler data(eval::DatasetKind::kSynthetic, d);
   std::mt19937_64 rng(0);
-  const PairBatch b = data.Sample(8, rng);
+  const PairBatch b = data.Sample(12, rng);
   torch::NoGradGuard no_grad;
-  for (const bool random : {false, true}) {
-    model::Dust3r net = random
-                            ? model::RandomModel(model::ReadConfigFile(model_dir + "/config.json"))
-                            : model::LoadModel(model_dir);
-    const model::PairOutput out = net->forward(b.image1, b.image2);
-    const PairLossTerms t =
-        ConfRegr3dLoss(out.view1.pts3d, out.view1.conf, out.view2.pts3d, out.view2.conf, b.gt_pts1,
-                       b.gt_pts2, b.valid1, b.valid2, 0.2);
-    std::cout << (random ? "random" : "bundled") << " model: regr1 " << t.regr1 << ", regr2 "
-              << t.regr2 << "\n";
-    if (random) {
-      EXPECT_GT(t.regr1, 0.5);
-    } else {
-      EXPECT_LT(t.regr1, 0.35);
-      EXPECT_LT(t.regr2, 0.5);
+  const auto depth_abs_rel = [&b](const at::Tensor& pts3d) {
+    std::vector<eval::ViewDepthMetrics> views, constant;
+    for (int64_t i = 0; i < pts3d.size(0); ++i) {
+      const at::Tensor valid = b.valid1[i].reshape({-1});
+      const at::Tensor gt =
+          torch::where(valid, b.gt_pts1[i].select(-1, 2).reshape({-1}), torch::zeros({1}))
+              .contiguous();
+      const at::Tensor pred = pts3d[i].select(-1, 2).reshape({-1}).contiguous();
+      const std::vector<float> g(gt.data_ptr<float>(), gt.data_ptr<float>() + gt.numel());
+      views.push_back(eval::EvaluateViewDepth(
+          std::vector<float>(pred.data_ptr<float>(), pred.data_ptr<float>() + pred.numel()), g));
+      constant.push_back(eval::EvaluateViewDepth(std::vector<float>(g.size(), 1), g));
     }
+    return std::pair{eval::MeanViewDepth(views).abs_rel, eval::MeanViewDepth(constant).abs_rel};
+  };
+  double bundled = 0, random = 0, constant = 0;
+  for (const bool is_random : {false, true}) {
+    model::Dust3r net = is_random ? model::RandomModel(config) : model::LoadModel(model_dir);
+    const model::PairOutput out = net->forward(b.image1, b.image2);
+    const auto [abs_rel, constant_abs_rel] = depth_abs_rel(out.view1.pts3d);
+    (is_random ? random : bundled) = abs_rel;
+    constant = constant_abs_rel;
   }
+  std::cout << "depth AbsRel: bundled " << bundled << ", random " << random << ", constant "
+            << constant << "\n";
+  EXPECT_LE(bundled, 0.6 * constant);
+  EXPECT_LT(bundled, random);
 }
 
 }  // namespace
