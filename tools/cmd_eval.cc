@@ -34,16 +34,11 @@ void RunEval(EvalArgs& a) {
   eval::EvalOptions& o = a.options;
   o.dataset = eval::ParseDatasetKind(a.dataset);
   o.shard = eval::ParseShard(a.shard);
-  if (o.data.max_views < 0) Fail("--max-views ", o.data.max_views, ": must be >= 0");
-  if (!(o.reconstruction.icp_threshold > 0))
-    Fail("--icp-threshold ", o.reconstruction.icp_threshold, ": must be > 0");
   if (a.ttt) a.model.recon.ttt = a.tune.Resolve();
-  a.model.recon.Validate();
-  a.model.Validate();
-  if (a.ttt) {
-    const ttt::TuneOptions t = a.model.Tuning(o.dataset);
-    std::cout << "Test3R: lr " << t.lr << ", " << t.epochs << " epoch(s)\n";
-  }
+  a.model.Validate(o);
+  if (a.ttt)
+    std::cout << "Test3R: lr " << a.model.Tuning(o.dataset).lr << ", " << a.model.recon.ttt->epochs
+              << " epoch(s)\n";
   if (o.method.empty()) o.method = a.source.Label();
   o.settings["model"] = a.source.Description();
   // Opening the dataset first reports a bad root or scene before the model is loaded.

@@ -23,7 +23,11 @@ ttt::TuneOptions ModelEvalOptions::Tuning(DatasetKind dataset) const {
   return tune;
 }
 
-void ModelEvalOptions::Validate() const {
+void ModelEvalOptions::Validate(const EvalOptions& eval) const {
+  if (eval.data.max_views < 0) FailOption("data.max_views", eval.data.max_views, "must be >= 0");
+  if (!(eval.reconstruction.icp_threshold > 0))
+    FailOption("reconstruction.icp_threshold", eval.reconstruction.icp_threshold, "must be > 0");
+  recon.Validate();
   if (recon.ttt && !load_prompts_dir.empty())
     FailOption("load_prompts_dir", load_prompts_dir, "give Test3R tuning or prompts, not both");
   if (!save_prompts_dir.empty() && !recon.ttt)
@@ -95,7 +99,7 @@ nlohmann::json ReconstructionSettings(const recon::ReconstructOptions& r,
 
 ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const ModelEvalOptions& m,
                               const SceneProgress& progress, const recon::ReconstructHooks& hooks) {
-  m.Validate();
+  m.Validate(options);
   const model::InputSize input = net->config().Input(m.recon.size);
   options.data.size = input.size;
   options.data.patch_size = input.patch_size;
@@ -158,14 +162,15 @@ OptionTable EvalOptionTable(EvalOptions* o, ModelEvalOptions* m) {
       {"scenes", &d.scenes, "only these scenes (full names like chess/seq-03 or their first part)"},
       {"max-views", &d.max_views,
        "at most N views per scene (3D: the first N keyframes; depth: key + N-1 sources); 0 = "
-       "all"},
+       "all",
+       "data.max_views"},
       {"keyframe-every", &d.keyframe_every,
        "keyframe stride (0 = the protocol's: 200 for 7scenes, 500 for nrgbd, 1 for synthetic)"},
       {"split", &d.split, "7scenes / synthetic split: test or train"},
       {"sample-list", &d.sample_list,
        "dtu / eth3d: RobustMVD's sample-list pickle (default ROOT/<dataset>.robustmvd.mvd.pickle)"},
       {"icp-threshold", &o->reconstruction.icp_threshold,
-       "ICP max correspondence distance, scene units"},
+       "ICP max correspondence distance, scene units", "reconstruction.icp_threshold"},
       {"method", &o->method, "row label of the table (default: the weights' name)"},
       {"resume", &o->resume,
        "keep the scenes whose file in the output folder holds a complete result of these settings"},

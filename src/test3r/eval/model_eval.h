@@ -23,8 +23,9 @@ struct ModelEvalOptions {
 
   // recon.ttt with the learning rate this dataset gets.
   ttt::TuneOptions Tuning(DatasetKind dataset) const;
-  // OptionError (load_prompts_dir, save_prompts_dir, ...) for a bad combination or folder.
-  void Validate() const;
+  // OptionError (load_prompts_dir, save_prompts_dir, data.max_views, ...) for a bad value,
+  // combination or folder, here or in the evaluation's options.
+  void Validate(const EvalOptions& eval) const;
 };
 
 // root and out (required), the dataset's selection (scenes, max-views, keyframe-every, split,
