@@ -21,7 +21,7 @@ namespace test3r::demo {
 
 ttt::TuneOptions DemoOptions::DefaultTuning() {
   ttt::TuneOptions o;
-  o.lr = 1e-3;
+  o.lr = 1e-5;  // the paper's; also the lowest validation depth AbsRel, deep and shallow
   o.epochs = 1;
   o.accum = 2;
   o.prompt_length = 32;
