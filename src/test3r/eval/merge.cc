@@ -66,10 +66,11 @@ std::string DifferingKey(const nlohmann::json& a, const nlohmann::json& b) {
   return "";
 }
 
-// scene -> its row of the shard's timings.csv (none when the file is missing).
-std::map<std::string, std::string> TimingRows(const fs::path& dataset_dir) {
+// scene -> its row of a per-scene CSV of the shard (timings.csv, ttt.csv); none when the file is
+// missing.
+std::map<std::string, std::string> SceneRows(const fs::path& dataset_dir, const char* name) {
   std::map<std::string, std::string> rows;
-  const fs::path file = dataset_dir / "timings.csv";
+  const fs::path file = dataset_dir / name;
   if (!fs::exists(file)) return rows;
   std::istringstream in(ReadFile(file.string()));
   std::string line;
@@ -96,9 +97,10 @@ EvalSummary MergeDataset(const std::vector<ShardRun>& shards, const std::string&
   std::vector<const ShardRun*> owner(scenes.size(), nullptr);
   std::vector<SceneResult> results(scenes.size());
   std::vector<std::string> records(scenes.size());
-  std::vector<std::string> timings(scenes.size());
+  std::vector<std::string> timings(scenes.size()), tuning(scenes.size());
   for (const ShardRun& s : shards) {
-    const std::map<std::string, std::string> rows = TimingRows(s.dataset_dir);
+    const std::map<std::string, std::string> rows = SceneRows(s.dataset_dir, "timings.csv");
+    const std::map<std::string, std::string> ttt_rows = SceneRows(s.dataset_dir, "ttt.csv");
     for (const int i : ShardScenes(total, s.shard)) {
       if (owner[i] != nullptr)
         Fail(s.dir, ": scene ", scenes[i], " is also in ", owner[i]->dir, " (shard ",
@@ -115,6 +117,8 @@ EvalSummary MergeDataset(const std::vector<ShardRun>& shards, const std::string&
       results[i] = *r;
       const auto row = rows.find(scenes[i]);
       if (row != rows.end()) timings[i] = row->second;
+      const auto ttt_row = ttt_rows.find(scenes[i]);
+      if (ttt_row != ttt_rows.end()) tuning[i] = ttt_row->second;
     }
   }
   for (int i = 0; i < total; ++i) {
@@ -131,6 +135,12 @@ EvalSummary MergeDataset(const std::vector<ShardRun>& shards, const std::string&
     if (!timings[i].empty()) timing_csv += timings[i] + "\n";
   }
   WriteFileAtomic((out / "timings.csv").string(), timing_csv);
+  // Test3R's per-scene consistency (model_eval's ttt.csv), when the shards tuned.
+  std::string ttt_csv = "scene,triplets,consistency_before,consistency_after,seconds\n";
+  bool tuned = false;
+  for (const std::string& row : tuning)
+    if (!row.empty()) ttt_csv += row + "\n", tuned = true;
+  if (tuned) WriteFileAtomic((out / "ttt.csv").string(), ttt_csv);
   nlohmann::json run = first.run;
   run["shard"] = "0/1";
   WriteFileAtomic((out / "run.json").string(), io::DumpJsonWithInfinity(run) + "\n");

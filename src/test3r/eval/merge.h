@@ -2,7 +2,7 @@
 
 // eval-merge: the outputs of `eval --shard K/N` runs (each with its own --out) joined into the
 // outputs of one run over all scenes: the same summary.json, results.csv, table.txt and run.json,
-// byte for byte, plus every scene's file and the shards' timings.csv rows.
+// byte for byte, plus every scene's file and the shards' timings.csv and ttt.csv rows.
 
 #include <string>
 #include <vector>

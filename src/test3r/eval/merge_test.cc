@@ -86,7 +86,13 @@ TEST_F(Merge, ShardsMergeIntoTheOutputsOfTheWholeRun) {
   const std::string a = Run("a", "0/2"), b = Run("b", "1/2");
   EXPECT_TRUE(fs::exists(a + "/synthetic/scenes/scene_002_seq-01.json"));
   EXPECT_FALSE(fs::exists(a + "/synthetic/scenes/scene_001_seq-01.json"));
+  // Each shard's Test3R consistency rows (as model_eval writes them) are joined in scene order.
+  const std::string header = "scene,triplets,consistency_before,consistency_after,seconds\n";
+  WriteFileAtomic(a + "/synthetic/ttt.csv", header + "scene_000/seq-01,8,0.3,0.1,1\n");
+  WriteFileAtomic(b + "/synthetic/ttt.csv", header + "scene_001/seq-01,8,0.4,0.2,1\n");
   const std::vector<EvalSummary> merged = MergeShards({b, a}, dir_ + "/merged");
+  EXPECT_EQ(ReadFile(dir_ + "/merged/synthetic/ttt.csv"),
+            header + "scene_000/seq-01,8,0.3,0.1,1\nscene_001/seq-01,8,0.4,0.2,1\n");
   ASSERT_EQ(merged.size(), 1u);
   EXPECT_EQ(merged[0].succeeded, 2);
   for (const std::string file : {"summary.json", "results.csv", "table.txt", "run.json",
