@@ -16,11 +16,8 @@ void RegisterEvalMerge(CLI::App& app) {
   cmd->add_option("out", *out, "output folder (as eval --out)")->required();
   cmd->add_option("shards", *shards, "the shards' eval --out folders")->required();
   cmd->callback([out, shards] {
-    for (const eval::EvalSummary& s : eval::MergeShards(*shards, *out)) {
-      std::cout
-          << eval::FormatTable(s) << "wrote " << *out << "/" << eval::DatasetName(s.dataset)
-          << "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
-    }
+    for (const eval::EvalSummary& s : eval::MergeShards(*shards, *out))
+      std::cout << eval::DescribeSummary(s, *out);
   });
 }
 

@@ -129,14 +129,14 @@ EvalSummary MergeDataset(const std::vector<ShardRun>& shards, const std::string&
   std::error_code ec;
   fs::create_directories(out / "scenes", ec);
   if (ec) Fail("cannot create ", (out / "scenes").string(), ": ", ec.message());
-  std::string timing_csv = "scene,status,seconds,resident_mb\n";
+  std::string timing_csv = kTimingsCsvHeader;
   for (int i = 0; i < total; ++i) {
     WriteFileAtomic((out / "scenes" / SceneFileName(scenes[i])).string(), records[i]);
     if (!timings[i].empty()) timing_csv += timings[i] + "\n";
   }
   WriteFileAtomic((out / "timings.csv").string(), timing_csv);
   // Test3R's per-scene consistency (model_eval's ttt.csv), when the shards tuned.
-  std::string ttt_csv = "scene,triplets,consistency_before,consistency_after,seconds\n";
+  std::string ttt_csv = kTuningCsvHeader;
   bool tuned = false;
   for (const std::string& row : tuning)
     if (!row.empty()) ttt_csv += row + "\n", tuned = true;

@@ -137,7 +137,7 @@ ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const Mod
   result.summary = RunEvaluation(options, reconstruct, progress);
   if (result.tuning.empty()) return result;
   std::ostringstream csv;
-  csv << "scene,triplets,consistency_before,consistency_after,seconds\n";
+  csv << kTuningCsvHeader;
   for (const SceneTuning& t : result.tuning) {
     csv << t.scene << ',' << t.triplets << ',' << t.consistency_before << ',' << t.consistency_after
         << ',' << t.seconds << '\n';
@@ -156,10 +156,14 @@ ModelEvalResult EvaluateModel(model::Dust3r& net, EvalOptions options, const Mod
 
 OptionTable EvalOptionTable(EvalOptions* o, ModelEvalOptions* m) {
   DatasetOptions& d = o->data;
-  OptionTable t{
-      {"root", &d.root, "the dataset's folder"},
-      {"out", &o->out_dir, "output folder (per-scene JSON, results.csv, table)"},
-      {"scenes", &d.scenes, "only these scenes (full names like chess/seq-03 or their first part)"},
+  return {
+      OptionSpec{"root", &d.root, "the dataset's folder"}.Required().NoDefault(),
+      OptionSpec{"out", &o->out_dir, "output folder (per-scene JSON, results.csv, table)"}
+          .Required()
+          .NoDefault(),
+      OptionSpec{"scenes", &d.scenes,
+                 "only these scenes (full names like chess/seq-03 or their first part)"}
+          .NoDefault(),
       {"max-views", &d.max_views,
        "at most N views per scene (3D: the first N keyframes; depth: key + N-1 sources); 0 = "
        "all",
@@ -167,24 +171,25 @@ OptionTable EvalOptionTable(EvalOptions* o, ModelEvalOptions* m) {
       {"keyframe-every", &d.keyframe_every,
        "keyframe stride (0 = the protocol's: 200 for 7scenes, 500 for nrgbd, 1 for synthetic)"},
       {"split", &d.split, "7scenes / synthetic split: test or train"},
-      {"sample-list", &d.sample_list,
-       "dtu / eth3d: RobustMVD's sample-list pickle (default ROOT/<dataset>.robustmvd.mvd.pickle)"},
+      OptionSpec{"sample-list", &d.sample_list,
+                 "dtu / eth3d: RobustMVD's sample-list pickle (default "
+                 "ROOT/<dataset>.robustmvd.mvd.pickle)"}
+          .NoDefault(),
       {"icp-threshold", &o->reconstruction.icp_threshold,
        "ICP max correspondence distance, scene units", "reconstruction.icp_threshold"},
-      {"method", &o->method, "row label of the table (default: the weights' name)"},
+      OptionSpec{"method", &o->method, "row label of the table (default: the weights' name)"}
+          .NoDefault(),
       {"resume", &o->resume,
        "keep the scenes whose file in the output folder holds a complete result of these settings"},
-      {"load-prompts", &m->load_prompts_dir,
-       "a directory of <scene>.safetensors prompts (as save-prompts writes) to use without tuning",
-       "load_prompts_dir"},
-      {"save-prompts", &m->save_prompts_dir,
-       "with Test3R tuning: write every scene's tuned prompts to this directory",
-       "save_prompts_dir"}};
-  t[0].required = t[1].required = true;
-  for (OptionSpec& spec : t)
-    spec.show_default = spec.name == "max-views" || spec.name == "keyframe-every" ||
-                        spec.name == "split" || spec.name == "icp-threshold";
-  return t;
+      OptionSpec{"load-prompts", &m->load_prompts_dir,
+                 "a directory of <scene>.safetensors prompts (as save-prompts writes) to use "
+                 "without tuning",
+                 "load_prompts_dir"}
+          .NoDefault(),
+      OptionSpec{"save-prompts", &m->save_prompts_dir,
+                 "with Test3R tuning: write every scene's tuned prompts to this directory",
+                 "save_prompts_dir"}
+          .NoDefault()};
 }
 
 std::string SceneStatus(const SceneResult& r, DatasetKind dataset) {
@@ -205,8 +210,7 @@ std::string DescribeModelEval(const ModelEvalResult& r, const EvalOptions& o) {
     s << "Test3R consistency |X1 - X2| over the triplets, mean of " << r.tuning.size()
       << " scenes: before " << r.mean_consistency_before << ", after " << r.mean_consistency_after
       << " (" << (dir / "ttt.csv").string() << ")\n";
-  s << FormatTable(r.summary) << "wrote " << dir.string()
-    << "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
+  s << DescribeSummary(r.summary, o.out_dir);
   return s.str();
 }
 

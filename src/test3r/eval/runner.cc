@@ -485,7 +485,7 @@ EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& recon
   }
   std::vector<SceneResult> results;
   std::ostringstream timings;
-  timings << "scene,status,seconds,resident_mb\n";
+  timings << kTimingsCsvHeader;
   const int count = static_cast<int>(indices.size());
   for (int k = 0; k < count; ++k) {
     const int i = indices[k];
@@ -634,6 +634,12 @@ void WriteSummary(const EvalSummary& s, const std::string& out_dir) {
     j.update(ViewDepthJson(s.view_depth, s.constant_depth));
   }
   WriteFileAtomic((out / "summary.json").string(), io::DumpJsonWithInfinity(j) + "\n");
+}
+
+std::string DescribeSummary(const EvalSummary& summary, const std::string& out_dir) {
+  return FormatTable(summary) + "wrote " +
+         (fs::path(out_dir) / DatasetName(summary.dataset)).string() +
+         "/{results.csv, summary.json, table.txt, timings.csv, run.json, scenes/*.json}\n";
 }
 
 }  // namespace test3r::eval

@@ -137,5 +137,13 @@ std::string ResultsCsv(const EvalSummary& summary);
 // out_dir/<dataset>/{results.csv, summary.json, table.txt}; the per-scene JSON files are written
 // by RunEvaluation as each scene finishes.
 void WriteSummary(const EvalSummary& summary, const std::string& out_dir);
+// The table, then the files of out_dir/<dataset>/ that an evaluation (or eval-merge) wrote.
+std::string DescribeSummary(const EvalSummary& summary, const std::string& out_dir);
+
+// The headers of the per-scene CSVs beside the tables: timings.csv (RunEvaluation) and ttt.csv
+// (EvaluateModel with Test3R); eval-merge joins their rows.
+inline constexpr const char* kTimingsCsvHeader = "scene,status,seconds,resident_mb\n";
+inline constexpr const char* kTuningCsvHeader =
+    "scene,triplets,consistency_before,consistency_after,seconds\n";
 
 }  // namespace test3r::eval

@@ -149,10 +149,8 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
                       (!input.images.empty() && !input.predictions);
   if (sources != 1) Fail("reconstruct: give image files, images or pair predictions (one of them)");
   // A lone image is duplicated as upstream does, but Test3R's triplets need two real views.
-  if (o.ttt && !input.predictions && std::max(input.paths.size(), input.images.size()) < 2)
-    Fail(
-        "Test3R needs at least two images (each triplet pairs a reference with other views), got "
-        "1");
+  if (o.ttt && !input.predictions)
+    ttt::CheckTuningImages(std::max(input.paths.size(), input.images.size()));
   ReconstructResult r;
   auto start = Clock::now();
   if (input.predictions) {

@@ -236,19 +236,18 @@ std::string PlotLossPng(const std::vector<StepLog>& log) {
 }
 
 OptionTable TrainOptionTable(TrainOptions* o) {
-  OptionTable t{{"out", &o->out_dir, "output directory (weights, loss.csv, loss.png)"},
-                {"steps", &o->steps, "optimiser steps"},
-                {"batch", &o->batch, "pairs per step"},
-                {"lr", &o->lr, "peak learning rate"},
-                {"min-lr", &o->min_lr, "final learning rate of the cosine"},
-                {"warmup", &o->warmup_steps, "linear warm-up steps"},
-                {"weight-decay", &o->weight_decay, "AdamW weight decay (matrices only)"},
-                {"alpha", &o->alpha, "ConfLoss alpha"},
-                {"seed", &o->seed, "pair-sampling seed"},
-                {"save-every", &o->save_every, "steps between checkpoints"},
-                {"half", &o->half_precision, "store the final weights as float16"}};
-  t[0].required = true;
-  return t;
+  return {
+      OptionSpec{"out", &o->out_dir, "output directory (weights, loss.csv, loss.png)"}.Required(),
+      {"steps", &o->steps, "optimiser steps"},
+      {"batch", &o->batch, "pairs per step"},
+      {"lr", &o->lr, "peak learning rate"},
+      {"min-lr", &o->min_lr, "final learning rate of the cosine"},
+      {"warmup", &o->warmup_steps, "linear warm-up steps"},
+      {"weight-decay", &o->weight_decay, "AdamW weight decay (matrices only)"},
+      {"alpha", &o->alpha, "ConfLoss alpha"},
+      {"seed", &o->seed, "pair-sampling seed"},
+      {"save-every", &o->save_every, "steps between checkpoints"},
+      {"half", &o->half_precision, "store the final weights as float16"}};
 }
 
 std::string DescribeTraining(const TrainResult& r, const TrainOptions& o) {

@@ -88,9 +88,7 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   if (o.accum < 1) FailOption("ttt.accum", o.accum, "must be >= 1");
   if (!(o.lr > 0)) FailOption("ttt.lr", o.lr, "must be > 0");
   if (o.prompt_length < 1) FailOption("ttt.prompt_length", o.prompt_length, "must be >= 1");
-  if (images.size() < 2)
-    Fail("Test3R needs at least two images (each triplet pairs a reference with other views), got ",
-         images.size());
+  CheckTuningImages(images.size());
   FreezeWeights(model);
   model->eval();
   const auto& c = model->config();
@@ -149,6 +147,12 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   return result;
 }
 
+void CheckTuningImages(size_t count) {
+  if (count < 2)
+    Fail("Test3R needs at least two images (each triplet pairs a reference with other views), got ",
+         count);
+}
+
 TuneOptions TuneRequest::Resolve() const {
   TuneOptions o = options;
   o.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
@@ -159,11 +163,14 @@ TuneOptions TuneRequest::Resolve() const {
 
 OptionTable TuneOptionTable(TuneRequest* r) {
   TuneOptions& o = r->options;
-  OptionTable t{
-      {"lr", &o.lr, "AdamW learning rate (paper: 7Scenes 1e-5, NRGBD 8e-5, DTU 4e-5, ETH3D 1e-5)",
-       "ttt.lr"},
-      {"epochs", &o.epochs, "passes over the triplet set", "ttt.epochs"},
-      {"accum", &o.accum, "triplets per optimiser step (loss divided by it)", "ttt.accum"},
+  return {
+      OptionSpec{"lr", &o.lr,
+                 "AdamW learning rate (paper: 7Scenes 1e-5, NRGBD 8e-5, DTU 4e-5, ETH3D 1e-5)",
+                 "ttt.lr"}
+          .Prefixable(),
+      OptionSpec{"epochs", &o.epochs, "passes over the triplet set", "ttt.epochs"}.Prefixable(),
+      OptionSpec{"accum", &o.accum, "triplets per optimiser step (loss divided by it)", "ttt.accum"}
+          .Prefixable(),
       {"prompt-length", &o.prompt_length, "prompt tokens per layer (Np)", "ttt.prompt_length"},
       {"shallow", &r->shallow, "Test3R-S: one prompt set before the first layer only"},
       {"prompt-order", &r->order, "paper, or official (the Test3R repository's insertion order)"},
@@ -174,11 +181,8 @@ OptionTable TuneOptionTable(TuneRequest* r) {
       {"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
        "ttt.max_triplets"},
       {"distinct-sources", &o.triplets.distinct_sources, "drop triplets with src1 == src2"},
-      {"seed", &o.triplets.seed, "seed of the triplet subset and shuffles", "ttt.seed"}};
-  for (OptionSpec& spec : t)
-    spec.prefixable =
-        spec.name == "lr" || spec.name == "epochs" || spec.name == "accum" || spec.name == "seed";
-  return t;
+      OptionSpec{"seed", &o.triplets.seed, "seed of the triplet subset and shuffles", "ttt.seed"}
+          .Prefixable()};
 }
 
 std::string DescribeTuning(const TuneResult& r, const TuneOptions& o) {

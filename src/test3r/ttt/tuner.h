@@ -75,6 +75,9 @@ struct TuneResult {
 // (triplets done, total, running loss)
 using TuneProgress = std::function<void(int, int, double)>;
 
+// Test3R's triplets pair a reference with other views: an Error for fewer than two images.
+void CheckTuningImages(size_t count);
+
 // The per-epoch losses and (if reported) the consistency before and after, one per line.
 std::string DescribeTuning(const TuneResult& result, const TuneOptions& options);
 

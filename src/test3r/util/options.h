@@ -37,6 +37,7 @@ struct OptionSpec {
   OptionSpec NoDefault() const { return With(&OptionSpec::show_default, false); }
   OptionSpec Positional() const { return With(&OptionSpec::positional, true); }
   OptionSpec Count(int n) const { return With(&OptionSpec::expected, n); }
+  OptionSpec Prefixable() const { return With(&OptionSpec::prefixable, true); }
 
  private:
   template <typename T>
