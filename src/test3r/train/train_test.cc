@@ -182,6 +182,48 @@ TEST(Train, RejectsBadOptions) {
   EXPECT_THROW(Train(net, data, o, /*resume=*/true), Error);  // no checkpoint there
 }
 
+// The committed demo model (models/test3r_small) predicts the geometry of unseen scenes of its
+// training style: normalised pointmap errors 0.23 (view 1) and 0.38 (view 2, in camera 1) when
+// this test was written, against 1.4 for a random model of the same architecture.
+TEST(BundledModel, PredictsUnseenInDomainScenes) {
+  const char* source = std::getenv("TEST3R_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "TEST3R_SOURCE_DIR is not set";
+  const std::string model_dir = std::string(source) + "/models/test3r_small";
+  if (!std::filesystem::exists(model_dir + "/model.safetensors"))
+    GTEST_SKIP() << "no " << model_dir;
+  const std::string dir = testing::MakeTempDir("bundled_model");
+  synth::SynthOptions o;
+  o.scenes = 2;
+  o.views = 3;
+  o.seed = 11;  // training used data seed 1
+  synth::WriteDataset(o, dir);
+  eval::DatasetOptions d;
+  d.root = dir;
+  d.size = 128;
+  d.patch_size = 16;
+  const PairSampler data(eval::DatasetKind::kSynthetic, d);
+  std::mt19937_64 rng(0);
+  const PairBatch b = data.Sample(8, rng);
+  torch::NoGradGuard no_grad;
+  for (const bool random : {false, true}) {
+    model::Dust3r net = random
+                            ? model::RandomModel(model::ReadConfigFile(model_dir + "/config.json"))
+                            : model::LoadModel(model_dir);
+    const model::PairOutput out = net->forward(b.image1, b.image2);
+    const PairLossTerms t =
+        ConfRegr3dLoss(out.view1.pts3d, out.view1.conf, out.view2.pts3d, out.view2.conf, b.gt_pts1,
+                       b.gt_pts2, b.valid1, b.valid2, 0.2);
+    std::cout << (random ? "random" : "bundled") << " model: regr1 " << t.regr1 << ", regr2 "
+              << t.regr2 << "\n";
+    if (random) {
+      EXPECT_GT(t.regr1, 0.5);
+    } else {
+      EXPECT_LT(t.regr1, 0.35);
+      EXPECT_LT(t.regr2, 0.5);
+    }
+  }
+}
+
 // The committed demo model (models/test3r_small) predicts the depth of unseen scenes of its
 // training style: each pair's view-1 depth, median-scaled to the ground truth, against a constant
 // depth (the "no skill" reference) and a random model of the same architecture. Scenes rendered
