@@ -2,6 +2,7 @@
 // value, and leave no output behind.
 
 #include <gtest/gtest.h>
+#include <torch/torch.h>
 
 #include <filesystem>
 #include <sstream>
@@ -9,6 +10,10 @@
 #include <vector>
 
 #include "cli_testing.h"
+#include "test3r/io/json.h"
+#include "test3r/io/safetensors.h"
+#include "test3r/model/prompts.h"
+#include "test3r/model/weights.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/testing.h"
 
@@ -48,9 +53,40 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
   WriteFileAtomic(dir + "/weights/model.safetensors", "\x10\x00\x00\x00\x00\x00\x00\x00{\"a\":");
   fs::copy_file(SourceFile("configs/test3r_small.json"), dir + "/weights/config.json");
 
-  const std::string model =
-      "--random-init " + SourceFile("configs/test3r_small.json") + " --threads 1 ";
+  const std::string small_config = SourceFile("configs/test3r_small.json");
+  // A checkpoint whose config.json describes another architecture (a narrower encoder).
+  model::Dust3r net = model::RandomModel(model::ReadConfigFile(small_config));
+  model::SaveModel(net, dir + "/other_arch");
+  nlohmann::json narrower = io::ReadJsonFile(small_config);
+  narrower["enc_embed_dim"] = 96;
+  WriteFileAtomic(dir + "/other_arch/config.json", io::DumpJsonWithInfinity(narrower));
+  // Prompts for another embedding width.
+  model::SavePrompts(
+      dir + "/wide_prompts.safetensors",
+      model::ZeroPrompts(net->config().enc_depth, 64, 4, model::PromptVariant::kDeep));
+  // 57 bytes declaring a 100000 x 100000 PNG, a 1 x 1 image, and an animated GIF's header.
+  std::string huge("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR\0\x01\x86\xa0\0\x01\x86\xa0\x08\x02\0\0\0", 29);
+  WriteFileAtomic(dir + "/huge.png", huge + std::string(28, '\0'));
+  WriteFileAtomic(dir + "/anim.gif",
+                  std::string("GIF89a\x01\0\x01\0\0\0\0!\xff\x0bNETSCAPE2.0", 27));
+
+  const std::string model = "--random-init " + small_config + " --threads 1 ";
   const std::string pair = " {D}/a.png {D}/b.png ";
+  // A pairs file (reconstruct --save-pairs) with one NaN in a pointmap.
+  const CliResult saved = RunCli(Expand("reconstruct " + model + pair + "--niter 1 --no-viewer " +
+                                            "--save-pairs {D}/pairs.safetensors --out {D}/good",
+                                        dir));
+  ASSERT_EQ(saved.rc, 0) << saved.err;
+  {
+    io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
+    std::map<std::string, at::Tensor> tensors;
+    for (const auto& [name, t] : pairs.tensors) tensors[name] = t.clone();
+    const auto pts = tensors.lower_bound("pred1.pts3d");
+    ASSERT_TRUE(pts != tensors.end() && pts->first.rfind("pred1.pts3d", 0) == 0)
+        << "pairs file layout changed";
+    pts->second.view(-1)[5] = std::nan("");
+    io::SaveSafetensors(dir + "/nan_pairs.safetensors", tensors, pairs.metadata);
+  }
   const std::vector<BadInput> cases = {
       {"missing image", "infer " + model + "{D}/missing.png {D}/b.png --out {D}/out",
        "{D}/missing.png"},
@@ -75,6 +111,29 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
        "--shard 3/2"},
       {"existing file as --out", "reconstruct " + model + pair + "--out {D}/afile", "{D}/afile"},
       {"--out inside a file", "reconstruct " + model + pair + "--out {D}/afile/out", "{D}/afile"},
+      {"checkpoint of another architecture",
+       "infer --weights {D}/other_arch" + pair + "--out {D}/out", "wrong shape"},
+      {"prompts of another width",
+       "infer " + model + pair + "--load-prompts {D}/wide_prompts.safetensors --out {D}/out",
+       "{D}/wide_prompts.safetensors"},
+      {"huge image header", "infer " + model + "{D}/huge.png {D}/b.png --out {D}/out",
+       "{D}/huge.png"},
+      {"animated GIF", "infer " + model + "{D}/anim.gif {D}/b.png --out {D}/out", "{D}/anim.gif"},
+      {"NaN in a pairs file", "align --pairs {D}/nan_pairs.safetensors --out {D}/out",
+       "{D}/nan_pairs.safetensors"},
+      {"--focal nan", "reconstruct " + model + pair + "--focal nan --out {D}/out", "--focal nan"},
+      {"--lr inf", "reconstruct " + model + pair + "--lr inf --out {D}/out", "--lr inf"},
+      {"--size 8192", "infer " + model + pair + "--size 8192 --out {D}/out", "--size 8192"},
+      {"--prompt-length 1000000", "tune " + model + pair + "--prompt-length 1000000 --out {D}/out",
+       "--prompt-length 1000000"},
+      {"--ttt-epochs 0", "reconstruct " + model + pair + "--ttt --ttt-epochs 0 --out {D}/out",
+       "--ttt-epochs 0"},
+      {"negative --warmup", "train --data {D}/adir --out {D}/out --warmup -5", "--warmup -5"},
+      {"bench --iters 0", "bench " + model + "--iters 0", "--iters 0"},
+      {"bench-scene --ga 100000:complete", "bench-scene --skip-inference --ga 100000:complete",
+       "100000:complete"},
+      {"synth --antialias 0", "synth --out {D}/out --antialias 0", "--antialias 0"},
+      {"demo --views 1", "demo --out {D}/out --views 1", "--views 1"},
   };
   for (const BadInput& c : cases) {
     SCOPED_TRACE(c.name);

@@ -13,6 +13,7 @@
 #include "test3r/io/npy.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/model/weights.h"
+#include "test3r/util/cpu.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/testing.h"
 
@@ -122,7 +123,7 @@ TEST(Cli, MissingWeights) {
 // The bench --json contract (issue 12): one JSON object on stdout with these keys.
 TEST(Cli, BenchJsonHasTheContractKeys) {
   TEST3R_REQUIRE_CLI();
-  const CliResult r = RunCli("bench --random-init " + SmallConfig() +
+  const CliResult r = RunCli("bench --dtype fp32 --random-init " + SmallConfig() +
                              " --size 64 --iters 1 --ttt --prompt-length 2 --threads 1 --json");
   ASSERT_EQ(r.rc, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(r.out);
@@ -137,6 +138,26 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
   EXPECT_TRUE(j.at("cpu").contains("flags"));
 }
 
+// --dtype auto (the default of inference, Test3R and alignment commands) picks bf16 only where
+// the CPU has native bf16, and says which it chose.
+TEST(Cli, DtypeAutoIsPrintedAndFollowsTheCpu) {
+  TEST3R_REQUIRE_CLI();
+  const CliResult r =
+      RunCli("bench --random-init " + SmallConfig() + " --size 64 --iters 1 --threads 1 --json");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out).at("dtype"),
+            test3r::HostCpu().NativeBf16() ? "bf16" : "fp32");
+  const CliResult text = RunCli("bench --random-init " + SmallConfig() + " --size 64 --iters 1");
+  ASSERT_EQ(text.rc, 0) << text.err;
+  EXPECT_NE(text.out.find(std::string("dtype ") +
+                          (test3r::HostCpu().NativeBf16() ? "bf16" : "fp32") + " (auto: "),
+            std::string::npos)
+      << text.out;
+  const CliResult help = RunCli("reconstruct --help");
+  EXPECT_NE(help.out.find("--dtype TEXT=auto"), std::string::npos) << help.out;
+  EXPECT_NE(RunCli("train --help").out.find("--dtype TEXT=fp32"), std::string::npos);
+}
+
 class CliInfer : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -149,8 +170,8 @@ class CliInfer : public ::testing::Test {
 };
 
 TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
-  CliResult r = RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --out " + dir_ +
-                       "/out --threads 2");
+  CliResult r = RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
+                       " --out " + dir_ + "/out --threads 2");
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("encoder"), std::string::npos);
   at::Tensor pts = test3r::io::LoadNpy(dir_ + "/out/pts3d_2.npy");
@@ -160,7 +181,7 @@ TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
   EXPECT_GE(conf.min().item<float>(), 1.0f);
   EXPECT_TRUE(fs::exists(dir_ + "/out/preview.ply"));
 
-  CliResult small = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+  CliResult small = RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
                            " --size 224 --out " + dir_ + "/o224");
   ASSERT_EQ(small.rc, 0) << small.err;
   EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/o224/pts3d_1.npy").sizes(),
@@ -169,21 +190,21 @@ TEST_F(CliInfer, WritesPointmapsOfTheExpectedShape) {
 
 TEST_F(CliInfer, BadInputsFailCleanly) {
   const std::string out = dir_ + "/bad";
-  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + dir_ +
+  ExpectOneLineError(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + dir_ +
                             "/img/view1.png " + dir_ + "/img/missing.jpg --out " + out),
                      "missing.jpg");
   EXPECT_FALSE(fs::exists(out + "/pts3d_1.npy"));
   test3r::WriteFileAtomic(dir_ + "/garbage.png", "not an image");
-  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + dir_ + "/garbage.png " +
-                            dir_ + "/img/view2.png --out " + out),
+  ExpectOneLineError(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + dir_ +
+                            "/garbage.png " + dir_ + "/img/view2.png --out " + out),
                      "garbage.png");
-  ExpectOneLineError(
-      RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --size 300 --out " + out),
-      "--size 300");
+  ExpectOneLineError(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
+                            " --size 300 --out " + out),
+                     "--size 300");
   ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + Images() +
                             " --dtype fp16 --out " + out),
                      "fp16 is not available on CPU");
-  ExpectOneLineError(RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+  ExpectOneLineError(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
                             " --device tpu --out " + out),
                      "--device tpu");
   EXPECT_FALSE(fs::exists(out + "/pts3d_1.npy"));
@@ -192,7 +213,8 @@ TEST_F(CliInfer, BadInputsFailCleanly) {
 // The network input follows the model: its own size by default (128x96 for a 128 model), any
 // multiple of its patch size as the long side, 224 as upstream's square crop.
 TEST_F(CliInfer, TheModelDecidesTheInputSize) {
-  const std::string small = " --random-init " + SourceFile("configs/test3r_small.json") + " ";
+  const std::string small =
+      " --dtype fp32 --random-init " + SourceFile("configs/test3r_small.json") + " ";
   CliResult r = RunCli("infer" + small + Images() + " --threads 2 --out " + dir_ + "/native");
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_EQ(test3r::io::LoadNpy(dir_ + "/native/pts3d_1.npy").sizes(),
@@ -214,31 +236,31 @@ TEST_F(CliInfer, TheModelDecidesTheInputSize) {
 
 // Library errors name the option in library terms; every command reports its own flag.
 TEST_F(CliInfer, OptionErrorsNameTheFlagTheUserTyped) {
-  const std::string model = " --random-init " + SmallConfig() + " ";
+  const std::string model = " --dtype fp32 --random-init " + SmallConfig() + " ";
   ExpectOneLineError(RunCli("tune" + model + Images() + " --lr 0 --out " + dir_ + "/p.safetensors"),
-                     "--lr 0: must be > 0");
+                     "--lr 0: must be in (0, 1]");
   ExpectOneLineError(
       RunCli("reconstruct" + model + Images() + " --ttt --ttt-lr 0 --out " + dir_ + "/r1"),
-      "--ttt-lr 0: must be > 0");
+      "--ttt-lr 0: must be in (0, 1]");
   ExpectOneLineError(
       RunCli("reconstruct" + model + Images() + " --ttt --ttt-epochs 0 --out " + dir_ + "/r2"),
-      "--ttt-epochs 0: must be >= 1");
+      "--ttt-epochs 0: must be in [1, 10000]");
   ExpectOneLineError(RunCli("reconstruct" + model + Images() + " --niter=-1 --out " + dir_ + "/r3"),
-                     "--niter -1: must be >= 0");
+                     "--niter -1: must be in [0, 1000000]");
   ExpectOneLineError(
       RunCli("reconstruct" + model + Images() + " --batch-size 0 --out " + dir_ + "/r4"),
-      "--batch-size 0: must be >= 1");
+      "--batch-size 0: must be in [1, 1024]");
   ExpectOneLineError(
       RunCli("reconstruct" + model + Images() + " --scene-graph oneref-9 --out " + dir_ + "/r5"),
       "--scene-graph oneref-9");
-  ExpectOneLineError(RunCli("bench" + model + "--iters 0"), "--iters 0: must be >= 1");
+  ExpectOneLineError(RunCli("bench" + model + "--iters 0"), "--iters 0: must be in [1, 1000]");
   for (const char* out : {"/p.safetensors", "/r1", "/r2", "/r3", "/r4", "/r5"})
     EXPECT_FALSE(fs::exists(dir_ + out)) << out;
 }
 
 TEST_F(CliInfer, Bf16RunsCloseToFp32) {
-  ASSERT_EQ(RunCli("infer --random-init " + SmallConfig() + " " + Images() + " --size 224 --out " +
-                   dir_ + "/f32")
+  ASSERT_EQ(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
+                   " --size 224 --out " + dir_ + "/f32")
                 .rc,
             0);
   CliResult r = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
@@ -255,17 +277,17 @@ namespace {
 
 TEST_F(CliInfer, TuneWritesPromptsThatInferLoads) {
   const std::string prompts = dir_ + "/prompts.safetensors";
-  CliResult r = RunCli("tune --random-init " + SmallConfig() + " " + Images() +
+  CliResult r = RunCli("tune --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
                        " --size 224 --prompt-length 4 --lr 1e-3 --max-triplets 4 --out " + prompts);
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("consistency |X1 - X2|"), std::string::npos) << r.out;
   auto file = test3r::io::LoadSafetensors(prompts);
   EXPECT_EQ(file.at("prompts").sizes(), (std::vector<int64_t>{4, 4, 192}));
   EXPECT_EQ(file.metadata.at("variant"), "deep");
-  CliResult infer = RunCli("infer --random-init " + SmallConfig() + " " + Images() +
+  CliResult infer = RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
                            " --size 224 --load-prompts " + prompts + " --out " + dir_ + "/tuned");
   ASSERT_EQ(infer.rc, 0) << infer.err;
-  ExpectOneLineError(RunCli("tune --random-init " + SmallConfig() + " " + Images() +
+  ExpectOneLineError(RunCli("tune --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
                             " --prompt-order sideways --out " + dir_ + "/x.safetensors"),
                      "prompt order 'sideways'");
   EXPECT_FALSE(fs::exists(dir_ + "/x.safetensors"));

@@ -6,6 +6,7 @@
 
 #include "commands.h"
 #include "runtime_flags.h"
+#include "test3r/model/prompts.h"
 #include "test3r/perf/network_bench.h"
 
 namespace test3r::cli {
@@ -23,9 +24,11 @@ struct BenchArgs {
 
 void RunBench(const BenchArgs& a) {
   model::Dust3r net = MakeModel(a.source, a.runtime);
+  if (!a.json) std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   const model::InputSize input = net->config().Input(a.size);
-  const perf::NetworkBenchReport r = perf::RunNetworkBench(
-      net, a.runtime.dtype, {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length});
+  const perf::NetworkBenchReport r =
+      perf::RunNetworkBench(net, model::DtypeName(a.runtime),
+                            {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length});
   std::cout << (a.json ? perf::NetworkBenchJson(r) : perf::FormatNetworkBench(r, net->config()));
 }
 
@@ -39,9 +42,10 @@ void RegisterBench(CLI::App& app) {
   AddOptions(
       *cmd,
       {model::SizeOption(&args->size),
-       {"iters", &args->iters, "repetitions per stage (best is reported)"},
+       OptionSpec{"iters", &args->iters, "repetitions per stage (best is reported)"}.Range(1, 1000),
        {"ttt", &args->ttt, "time one Test3R step (forward + backward) against the naive schedule"},
-       {"prompt-length", &args->prompt_length, "prompt tokens per layer for --ttt"},
+       OptionSpec{"prompt-length", &args->prompt_length, "prompt tokens per layer for --ttt"}.Range(
+           1, model::kMaxPromptLength),
        {"json", &args->json, "print one JSON object (the timings, rates, memory, CPU)"}});
   cmd->callback([args] { RunBench(*args); });
 }

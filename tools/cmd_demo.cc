@@ -25,7 +25,7 @@ struct DemoArgs {
   demo::DemoOptions options;
   std::vector<double> focal_range;
   ttt::TuneRequest tune;
-  model::RuntimeOptions runtime;
+  model::RuntimeOptions runtime = model::RuntimeOptions::Fp32();
 };
 
 void RunDemo(DemoArgs& a) {
@@ -36,6 +36,7 @@ void RunDemo(DemoArgs& a) {
   o.focal_max = a.focal_range[1];
   o.tune = a.tune.Resolve();
   model::Dust3r net = MakeModel({a.weights, "", 0}, a.runtime);
+  std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
 
   std::optional<ProgressBar> bar;
   demo::DemoHooks hooks = demo::TextHooks(o, std::cout, std::cerr);
@@ -56,10 +57,10 @@ void RegisterDemo(CLI::App& app) {
       "reconstruct a held-out synthetic scene with the bundled model, without Test3R, with "
       "Test3R and with Test3R-S, and score all three");
   AddOptions(*cmd, demo::DemoOptionTable(&o));
-  AddOptions(
-      *cmd,
-      {{"weights", &args->weights, "model directory or file"},
-       OptionSpec{"focal-range", &args->focal_range, "MIN,MAX focal in image widths"}.Count(2)});
+  AddOptions(*cmd, {{"weights", &args->weights, "model directory or file"},
+                    OptionSpec{"focal-range", &args->focal_range, "MIN,MAX focal in image widths"}
+                        .Count(2)
+                        .Above(0, 10)});
   cmd->add_flag(
       "--no-viewer", [args](int64_t n) { args->options.viewer = n == 0; },
       "do not write the browser pages (index.html, viewer.html)");

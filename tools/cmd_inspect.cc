@@ -4,6 +4,7 @@
 
 #include "commands.h"
 #include "runtime_flags.h"
+#include "test3r/model/prompts.h"
 #include "test3r/model/weights.h"
 #include "test3r/ttt/tuner.h"
 
@@ -17,7 +18,8 @@ struct InspectArgs {
 
 void RunInspect(const InspectArgs& a) {
   if (a.source.weights.empty()) {
-    model::Dust3r net = MakeModel(a.source, model::RuntimeOptions());
+    // The checkpoint as stored is described, not a placement.
+    model::Dust3r net = MakeModel(a.source, model::RuntimeOptions::Fp32());
     std::cout << model::DescribeModel(net, "F32 (random init)", a.prompt_length);
     return;
   }
@@ -34,8 +36,9 @@ void RegisterInspect(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "inspect", "print a checkpoint's architecture, parameter counts and dtype");
   AddModelFlags(*cmd, &args->source);
-  AddOptions(*cmd, {{"prompt-length", &args->prompt_length,
-                     "prompt tokens per layer shown in the count"}});
+  AddOptions(*cmd, {OptionSpec{"prompt-length", &args->prompt_length,
+                               "prompt tokens per layer shown in the count"}
+                        .Range(0, model::kMaxPromptLength)});
   cmd->callback([args] { RunInspect(*args); });
 }
 

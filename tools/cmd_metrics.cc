@@ -26,8 +26,7 @@ void RunMetrics(MetricsArgs& a) {
   const eval::ReconstructionMetrics m = eval::EvaluateReconstruction(
       eval::ReadPointCloud(a.pred), eval::ReadPointCloud(a.gt), a.options);
   std::cout << eval::DescribeReconstruction(m, a.options);
-  if (!a.json.empty())
-    WriteFileAtomic(a.json, io::DumpJsonWithInfinity(eval::ReconstructionJson(m)) + "\n");
+  if (!a.json.empty()) WriteFileAtomic(a.json, io::DumpJson(eval::ReconstructionJson(m)) + "\n");
 }
 
 }  // namespace
@@ -40,8 +39,10 @@ void RegisterMetrics(CLI::App& app) {
       "normalisation)");
   AddOptions(*cmd, {OptionSpec{"pred", &args->pred, "predicted point cloud (.ply)"}.Required(),
                     OptionSpec{"gt", &args->gt, "ground-truth point cloud (.ply)"}.Required(),
-                    {"icp-threshold", &args->options.icp_threshold,
-                     "ICP max correspondence distance in the clouds' units (100 for DTU's mm)"},
+                    OptionSpec{"icp-threshold", &args->options.icp_threshold,
+                               "ICP max correspondence distance in the clouds' units (100 for "
+                               "DTU's mm)"}
+                        .Above(0, 1e9),
                     {"no-icp", &args->no_icp, "score the clouds as they are"},
                     OptionSpec{"json", &args->json,
                                "write acc, acc_med, comp, comp_med, nc1, nc1_med, nc2, nc2_med, "

@@ -54,7 +54,8 @@ void RegisterSynth(CLI::App& app) {
                                "MIN,MAX focal length in image widths, drawn per scene (default "
                                "0.7,1.1)"}
                         .NoDefault()
-                        .Count(2)});
+                        .Count(2)
+                        .Above(0, 10)});
   cmd->callback([args] { RunSynth(*args); });
 }
 

@@ -21,7 +21,7 @@ struct TrainArgs {
   uint64_t init_seed = 0;
   int size = 0;  // 0: the dataset images' width
   bool resume = false;
-  model::RuntimeOptions runtime;
+  model::RuntimeOptions runtime = model::RuntimeOptions::Fp32();
 };
 
 void RunTrain(TrainArgs& a) {
@@ -74,7 +74,8 @@ void RegisterTrain(CLI::App& app) {
        {"dataset", &args->dataset, "its layout: synthetic, 7scenes, nrgbd"},
        {"config", &args->config, "config.json of a fresh model"},
        {"init", &args->init, "weights to fine-tune instead of --config"},
-       {"init-seed", &args->init_seed, "seed of the fresh model's initialisation"},
+       OptionSpec{"init-seed", &args->init_seed, "seed of the fresh model's initialisation"}
+           .AnyValue(),
        model::SizeOption(&args->size)});
   AddOptions(*cmd, train::TrainOptionTable(&args->options));
   AddOptions(*cmd, {{"resume", &args->resume, "continue from the checkpoint in --out"}});

@@ -1,6 +1,7 @@
 #include "runtime_flags.h"
 
 #include <map>
+#include <stdexcept>
 #include <type_traits>
 #include <variant>
 
@@ -10,6 +11,13 @@ namespace {
 std::map<const CLI::App*, std::map<std::string, std::string>>& OptionFlags() {
   static std::map<const CLI::App*, std::map<std::string, std::string>> flags;
   return flags;
+}
+
+// The ranged options of each command, checked as soon as its flags are parsed: before any file
+// is read or any work starts.
+std::map<CLI::App*, OptionTable>& RangedOptions() {
+  static std::map<CLI::App*, OptionTable> ranged;
+  return ranged;
 }
 }  // namespace
 
@@ -28,6 +36,8 @@ std::string FlagFor(const CLI::App& root, const std::string& option) {
 
 void AddOptions(CLI::App& app, const OptionTable& table, const std::string& prefix) {
   for (const OptionSpec& spec : table) {
+    if (spec.IsNumeric() && !spec.range && !spec.any_value)
+      throw std::logic_error("option " + spec.name + " has no documented range");
     const std::string flag =
         spec.positional ? spec.name : "--" + (spec.prefixable ? prefix : "") + spec.name;
     CLI::Option* option = std::visit(
@@ -35,7 +45,7 @@ void AddOptions(CLI::App& app, const OptionTable& table, const std::string& pref
           if constexpr (std::is_same_v<decltype(target), bool*>)
             return app.add_flag(flag, *target, spec.help);
           else
-            return app.add_option(flag, *target, spec.help);
+            return app.add_option(flag, *target, spec.HelpWithRange());
         },
         spec.target);
     const bool is_list = std::holds_alternative<std::vector<std::string>*>(spec.target) ||
@@ -46,6 +56,12 @@ void AddOptions(CLI::App& app, const OptionTable& table, const std::string& pref
     if (spec.show_default && !std::holds_alternative<bool*>(spec.target))
       option->capture_default_str();
     MapOption(app, spec.key.empty() ? spec.name : spec.key, flag);
+    if (spec.range) {
+      auto& ranged = RangedOptions();
+      if (!ranged.count(&app))
+        app.parse_complete_callback([&app] { CheckRanges(RangedOptions()[&app]); });
+      ranged[&app].push_back(spec);
+    }
   }
 }
 

@@ -134,6 +134,8 @@ int PyMod(int a, int n) { return ((a % n) + n) % n; }
 std::vector<Edge> MakePairs(int n, const std::string& scene_graph, bool symmetrize,
                             const std::string& prefilter) {
   if (n < 2) Fail("scene graph: need at least 2 images, got ", n);
+  if (n > kMaxSceneImages)
+    Fail("scene graph: ", n, " images, at most ", kMaxSceneImages, " in one scene");
   std::vector<Edge> pairs;
   if (scene_graph == "complete") {
     for (int i = 0; i < n; ++i)

@@ -18,6 +18,10 @@ using Edge = std::pair<int, int>;  // (i, j): view1 = image i, view2 = image j
 // iteration order: it is reproduced exactly (CPython 3.11 tuple hash and set probing).
 // symmetrize appends every (j, i) after the list. prefilter "seqN" / "cycN" then keeps the edges
 // with |i - j| <= N (cyclic distance for cyc). An unknown graph name is an Error.
+// Images of one scene: a complete graph of this many has ~1M pairs, whose predictions would not fit
+// in memory anyway.
+inline constexpr int kMaxSceneImages = 1000;
+
 std::vector<Edge> MakePairs(int num_images, const std::string& scene_graph = "complete",
                             bool symmetrize = true, const std::string& prefilter = "");
 

@@ -105,6 +105,7 @@ viewer::ViewerScene InTruthFrame(const recon::ReconstructResult& r,
 }  // namespace
 
 DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHooks& hooks) {
+  CheckRangesOf(options, DemoOptionTable);
   const model::InputSize input = net->config().Input();
   DemoResult result;
   // 1. The held-out scene, in the synthetic dataset layout, at the model's input size.
@@ -170,6 +171,7 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
     if (run.ok) {
       exporter::ExportOptions exports;
       exports.colmap = false;
+      exports.overwrite = true;  // the demo's folder is its own: a rerun replaces it
       exports.viewer = options.viewer;
       exports.viewer_points = options.viewer_points;
       exports.min_conf_thr = recon.align.min_conf_thr;
@@ -237,10 +239,11 @@ std::string FormatDemoTable(const DemoResult& result) {
 
 OptionTable DemoOptionTable(DemoOptions* o) {
   return {{"out", &o->out_dir, "output directory"},
-          {"scene-seed", &o->scene_seed, "seed of the rendered scene"},
+          OptionSpec{"scene-seed", &o->scene_seed, "seed of the rendered scene"}.AnyValue(),
           {"style", &o->style, "scene style (mixed is the training style)"},
-          {"views", &o->views, "views of the scene"},
-          {"viewer-points", &o->viewer_points, "at most this many points per page scene"}};
+          OptionSpec{"views", &o->views, "views of the scene"}.Range(2, 64),
+          OptionSpec{"viewer-points", &o->viewer_points, "at most this many points per page scene"}
+              .Range(0, exporter::kMaxViewerPoints)};
 }
 
 DemoHooks TextHooks(const DemoOptions& o, std::ostream& out, std::ostream& err) {

@@ -143,7 +143,7 @@ EvalSummary MergeDataset(const std::vector<ShardRun>& shards, const std::string&
   if (tuned) WriteFileAtomic((out / "ttt.csv").string(), ttt_csv);
   nlohmann::json run = first.run;
   run["shard"] = "0/1";
-  WriteFileAtomic((out / "run.json").string(), io::DumpJsonWithInfinity(run) + "\n");
+  WriteFileAtomic((out / "run.json").string(), io::DumpJson(run) + "\n");
   EvalSummary summary =
       Summarize(kind, first.run.at("method").get<std::string>(), std::move(results));
   WriteSummary(summary, out_dir);

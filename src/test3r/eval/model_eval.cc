@@ -24,9 +24,9 @@ ttt::TuneOptions ModelEvalOptions::Tuning(DatasetKind dataset) const {
 }
 
 void ModelEvalOptions::Validate(const EvalOptions& eval) const {
-  if (eval.data.max_views < 0) FailOption("data.max_views", eval.data.max_views, "must be >= 0");
-  if (!(eval.reconstruction.icp_threshold > 0))
-    FailOption("reconstruction.icp_threshold", eval.reconstruction.icp_threshold, "must be > 0");
+  EvalOptions eval_copy = eval;
+  ModelEvalOptions copy = *this;
+  CheckRanges(EvalOptionTable(&eval_copy, &copy));
   recon.Validate();
   if (recon.ttt && !load_prompts_dir.empty())
     FailOption("load_prompts_dir", load_prompts_dir, "give Test3R tuning or prompts, not both");
@@ -164,19 +164,24 @@ OptionTable EvalOptionTable(EvalOptions* o, ModelEvalOptions* m) {
       OptionSpec{"scenes", &d.scenes,
                  "only these scenes (full names like chess/seq-03 or their first part)"}
           .NoDefault(),
-      {"max-views", &d.max_views,
-       "at most N views per scene (3D: the first N keyframes; depth: key + N-1 sources); 0 = "
-       "all",
-       "data.max_views"},
-      {"keyframe-every", &d.keyframe_every,
-       "keyframe stride (0 = the protocol's: 200 for 7scenes, 500 for nrgbd, 1 for synthetic)"},
+      OptionSpec{"max-views", &d.max_views,
+                 "at most N views per scene (3D: the first N keyframes; depth: key + N-1 "
+                 "sources); 0 = all",
+                 "data.max_views"}
+          .Range(0, 10000),
+      OptionSpec{"keyframe-every", &d.keyframe_every,
+                 "keyframe stride (0 = the protocol's: 200 for 7scenes, 500 for nrgbd, 1 for "
+                 "synthetic)",
+                 "data.keyframe_every"}
+          .Range(0, 1000000),
       {"split", &d.split, "7scenes / synthetic split: test or train"},
       OptionSpec{"sample-list", &d.sample_list,
                  "dtu / eth3d: RobustMVD's sample-list pickle (default "
                  "ROOT/<dataset>.robustmvd.mvd.pickle)"}
           .NoDefault(),
-      {"icp-threshold", &o->reconstruction.icp_threshold,
-       "ICP max correspondence distance, scene units", "reconstruction.icp_threshold"},
+      OptionSpec{"icp-threshold", &o->reconstruction.icp_threshold,
+                 "ICP max correspondence distance, scene units", "reconstruction.icp_threshold"}
+          .Above(0, 1e6),
       OptionSpec{"method", &o->method, "row label of the table (default: the weights' name)"}
           .NoDefault(),
       {"resume", &o->resume,

@@ -234,6 +234,12 @@ nlohmann::json SceneJson(DatasetKind kind, const SceneResult& r) {
 }
 
 // The inverse of SceneJson; nlohmann exceptions for missing keys or wrong types.
+// Written JSON holds no NaN or Infinity: a metric that could not be computed is null.
+double NumberOrNaN(const nlohmann::json& j, const std::string& key) {
+  const nlohmann::json& v = j.at(key);
+  return v.is_null() ? std::numeric_limits<double>::quiet_NaN() : v.get<double>();
+}
+
 SceneResult SceneFromJson(DatasetKind kind, const nlohmann::json& j) {
   SceneResult r;
   r.scene = j.at("scene").get<std::string>();
@@ -245,17 +251,17 @@ SceneResult SceneFromJson(DatasetKind kind, const nlohmann::json& j) {
   }
   if (IsDepthBenchmark(kind)) {
     DepthMetrics& m = r.depth;
-    m.absrel = j.at("absrel").get<double>();
-    m.inlier_ratio = j.at("inliers103").get<double>();
-    m.scale = j.at("scale").get<double>();
+    m.absrel = NumberOrNaN(j, "absrel");
+    m.inlier_ratio = NumberOrNaN(j, "inliers103");
+    m.scale = NumberOrNaN(j, "scale");
     m.pixels = j.at("pixels").get<size_t>();
   } else {
     ReconstructionMetrics& m = r.reconstruction;
     const auto values = m.TableMetrics();
     for (size_t k = 0; k < values.size(); ++k)
-      *values[k] = j.at(ReconstructionMetrics::kTableMetricNames[k]).get<double>();
-    m.icp_fitness = j.at("icp_fitness").get<double>();
-    m.icp_inlier_rmse = j.at("icp_inlier_rmse").get<double>();
+      *values[k] = NumberOrNaN(j, ReconstructionMetrics::kTableMetricNames[k]);
+    m.icp_fitness = NumberOrNaN(j, "icp_fitness");
+    m.icp_inlier_rmse = NumberOrNaN(j, "icp_inlier_rmse");
     m.icp_transform = j.at("icp_transformation").get<Pose>();
     m.pred_points = j.at("pred_points").get<size_t>();
     m.gt_points = j.at("gt_points").get<size_t>();
@@ -263,7 +269,7 @@ SceneResult SceneFromJson(DatasetKind kind, const nlohmann::json& j) {
          {std::pair{&r.view_depth, ""}, {&r.constant_depth, "constant_"}}) {
       double* values[] = {&metrics->abs_rel, &metrics->delta_1_25, &metrics->tau_1_03};
       for (size_t k = 0; k < ViewDepthMetrics::kNumMetrics; ++k)
-        *values[k] = j.at(prefix + std::string(ViewDepthMetrics::kNames[k])).get<double>();
+        *values[k] = NumberOrNaN(j, prefix + std::string(ViewDepthMetrics::kNames[k]));
       metrics->pixels = j.at(prefix + std::string("depth_pixels")).get<size_t>();
     }
   }
@@ -409,7 +415,7 @@ std::string SceneRecordJson(DatasetKind kind, const SceneResult& result,
                             const nlohmann::json& settings) {
   nlohmann::json j = SceneJson(kind, result);
   j["settings"] = settings;
-  return io::DumpJsonWithInfinity(j) + "\n";
+  return io::DumpJson(j) + "\n";
 }
 
 std::optional<SceneResult> ParseSceneRecord(const std::string& text, DatasetKind kind,
@@ -481,7 +487,7 @@ EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& recon
         {"settings", settings},
         {"shard", std::to_string(options.shard.index) + "/" + std::to_string(options.shard.count)},
         {"scenes", dataset->scenes()}};
-    WriteFileAtomic((out / "run.json").string(), io::DumpJsonWithInfinity(run) + "\n");
+    WriteFileAtomic((out / "run.json").string(), io::DumpJson(run) + "\n");
   }
   std::vector<SceneResult> results;
   std::ostringstream timings;
@@ -633,7 +639,7 @@ void WriteSummary(const EvalSummary& s, const std::string& out_dir) {
     j.update(TableMetricsJson(s.reconstruction));
     j.update(ViewDepthJson(s.view_depth, s.constant_depth));
   }
-  WriteFileAtomic((out / "summary.json").string(), io::DumpJsonWithInfinity(j) + "\n");
+  WriteFileAtomic((out / "summary.json").string(), io::DumpJson(j) + "\n");
 }
 
 std::string DescribeSummary(const EvalSummary& summary, const std::string& out_dir) {

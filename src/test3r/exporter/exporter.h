@@ -29,6 +29,9 @@
 
 namespace test3r::exporter {
 
+// Points of one viewer.html page: about 15 bytes each in the page, so at most ~150 MB.
+inline constexpr size_t kMaxViewerPoints = 10000000;
+
 struct ExportOptions {
   bool npz = true, ply = true, glb = true, colmap = true, maps = true, cameras_json = true;
   int colmap_max_points = 100000;  // masked points written to points3D.txt (evenly subsampled)
@@ -36,11 +39,12 @@ struct ExportOptions {
   double min_conf_thr = 3;         // recorded in cameras.json (the masks are the scene's)
   bool pair_viewer = false;        // recorded in cameras.json
   bool viewer = true;              // viewer.html
+  bool overwrite = false;          // replace an earlier run's outputs (util/output_folder.h)
   size_t viewer_points = 500000;   // points in viewer.html (a uniform subsample above this)
   nlohmann::json run_info = nlohmann::json::object();  // the page's panel (recon::DescribeRun)
 };
 
-// cam-size, colmap-points, viewer-points.
+// overwrite, cam-size, colmap-points, viewer-points.
 OptionTable ExportOptionTable(ExportOptions* options);
 
 struct ExportSummary {
@@ -64,8 +68,14 @@ struct Intrinsics {
 // image::Image). COLMAP puts pixel centres at +0.5: add 0.5 to cx, cy for its files.
 Intrinsics ToOriginal(const Intrinsics& network, const image::Image& image);
 
+// Before any work: an Error when `dir` cannot be written, or holds an earlier run's outputs and
+// not `overwrite` (util/output_folder.h).
+void CheckSceneFolder(const std::string& dir, bool overwrite);
+void CheckPairFolder(const std::string& dir, bool overwrite);
+
 // images: one per scene view, giving path, sizes, scale/crop and (when defined) rgb; views without
-// rgb are coloured grey. The output directory is created. Errors name the file.
+// rgb are coloured grey. The output directory is created; the files appear together when all are
+// written, replacing an earlier run's only with options.overwrite. Errors name the file.
 ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Image>& images,
                           const std::string& out_dir, const ExportOptions& options = {});
 
@@ -74,7 +84,7 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
 // the images' pixels. pts [H, W, 3], conf [H, W] of each view. Returns the preview's point count.
 size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at::Tensor& pts3d_2,
                   const at::Tensor& conf_2, const image::Image& image1, const image::Image& image2,
-                  const std::string& out_dir);
+                  const std::string& out_dir, bool overwrite = false);
 
 // The quaternion (w, x, y, z), w >= 0, of a rotation matrix [3, 3] (COLMAP's order).
 std::array<double, 4> RotationToQuaternionWxyz(const at::Tensor& rotation);

@@ -93,6 +93,8 @@ std::string DumpJsonWithInfinity(const nlohmann::json& json, int indent) {
   return text;
 }
 
+std::string DumpJson(const nlohmann::json& json, int indent) { return json.dump(indent); }
+
 nlohmann::json ParseJsonWithInfinity(const std::string& text, const std::string& path) {
   nlohmann::json j;
   try {

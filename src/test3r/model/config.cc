@@ -88,9 +88,10 @@ void ModelConfig::SetDefaultDptHooks() {
 }
 
 OptionSpec SizeOption(int* size) {
-  return {"size", size,
-          "network input: 0 = the model's own (the long side of its img_size); 224 = upstream's "
-          "square crop; else the long side, a multiple of the patch size"};
+  return OptionSpec{"size", size,
+                    "network input: 0 = the model's own (the long side of its img_size); 224 = "
+                    "upstream's square crop; else the long side, a multiple of the patch size"}
+      .Range(0, InputSize::kMaxSize);
 }
 
 InputSize ModelConfig::Input(int requested) const {
@@ -168,22 +169,25 @@ ModelConfig ModelConfig::FromJson(const nlohmann::json& j, const std::string& so
       Fail(source, ": output_mode '", c.output_mode, "' must be pts3d+desc<positive dim>");
     if (c.local_feat_dim == 0) c.local_feat_dim = *desc_dim;
   }
-  for (const auto& [name, value] : {std::pair<const char*, int>{"enc_embed_dim", c.enc_embed_dim},
-                                    {"enc_depth", c.enc_depth},
-                                    {"enc_num_heads", c.enc_num_heads},
-                                    {"dec_embed_dim", c.dec_embed_dim},
-                                    {"dec_depth", c.dec_depth},
-                                    {"dec_num_heads", c.dec_num_heads},
-                                    {"patch_size", c.patch_size}}) {
-    if (value <= 0) Fail(source, ": ", name, " must be positive, got ", value);
+  // Upper bounds far above any DUSt3R (ViT-L: 1024 wide, 24 deep, 16 heads), so that a typo in a
+  // config builds no layers until memory runs out.
+  struct Bounded {
+    const char* name;
+    int value, max;
+  };
+  for (const Bounded& b :
+       {Bounded{"enc_embed_dim", c.enc_embed_dim, 8192}, Bounded{"enc_depth", c.enc_depth, 128},
+        Bounded{"enc_num_heads", c.enc_num_heads, 256},
+        Bounded{"dec_embed_dim", c.dec_embed_dim, 8192}, Bounded{"dec_depth", c.dec_depth, 128},
+        Bounded{"dec_num_heads", c.dec_num_heads, 256},
+        Bounded{"patch_size", c.patch_size, InputSize::kMaxSize}}) {
+    if (b.value <= 0 || b.value > b.max)
+      Fail(source, ": ", b.name, " ", b.value, " must be in [1, ", b.max, "]");
   }
   if (c.img_size[0] <= 0 || c.img_size[1] <= 0 || c.img_size[0] % c.patch_size != 0 ||
       c.img_size[1] % c.patch_size != 0)
     Fail(source, ": img_size ", c.img_size[0], "x", c.img_size[1],
          " is not a positive multiple of patch_size ", c.patch_size);
-  if (c.patch_size > InputSize::kMaxSize)
-    Fail(source, ": patch_size ", c.patch_size, " is larger than any input (", InputSize::kMaxSize,
-         ")");
   // enc_mlp_dim() / dec_mlp_dim() cast the products to int.
   const double widest_mlp = std::max(c.enc_embed_dim, c.dec_embed_dim) * c.mlp_ratio;
   if (!(c.mlp_ratio > 0) || !(widest_mlp <= std::numeric_limits<int>::max()) ||

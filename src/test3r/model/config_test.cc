@@ -82,10 +82,13 @@ TEST(ModelConfig, FuzzerFindingsAreOneLineErrors) {
       std::string::npos);
   for (double ratio : {1e300, -1.0, 0.0, std::numeric_limits<double>::quiet_NaN(), 1e-9})
     EXPECT_NE(with("mlp_ratio", ratio).find("mlp_ratio"), std::string::npos) << ratio;
-  // dec_depth * 3 overflowed an int in the DPT hooks; the hooks are now computed in 64 bits.
-  ModelConfig deep = ModelConfig::FromJson(
-      {{"pos_embed", "RoPE100"}, {"dec_depth", std::numeric_limits<int>::max()}}, "c");
-  EXPECT_EQ(deep.dpt.hooks[2], 1610612735);
+  // dec_depth * 3 overflowed an int in the DPT hooks (a fuzzer finding); depths are now bounded
+  // (and the hooks computed in 64 bits).
+  EXPECT_NE(with("dec_depth", std::numeric_limits<int>::max())
+                .find("dec_depth 2147483647 must be in [1, 128]"),
+            std::string::npos);
+  EXPECT_NE(with("enc_depth", 100000).find("enc_depth 100000 must be in [1, 128]"),
+            std::string::npos);
 }
 
 TEST(ModelConfig, JsonRoundTrip) {

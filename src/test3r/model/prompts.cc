@@ -10,7 +10,8 @@ namespace test3r::model {
 
 Prompts ZeroPrompts(int64_t depth, int64_t dim, int64_t length, PromptVariant variant,
                     PromptOrder order) {
-  if (length < 0) Fail("prompt length ", length, " must be >= 0");
+  if (length < 0 || length > kMaxPromptLength)
+    Fail("prompt length ", length, " must be in [0, ", kMaxPromptLength, "]");
   Prompts p;
   p.variant = variant;
   p.order = order;

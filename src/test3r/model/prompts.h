@@ -29,6 +29,9 @@ struct Prompts {
   bool active() const { return length() > 0; }
 };
 
+// Prompt tokens per layer: the paper uses 32; the bound keeps a typo from allocating gigabytes.
+inline constexpr int64_t kMaxPromptLength = 1024;
+
 // Zero-initialised prompts, as in the paper and the official code.
 Prompts ZeroPrompts(int64_t encoder_depth, int64_t embed_dim, int64_t length, PromptVariant variant,
                     PromptOrder order = PromptOrder::kPaper);

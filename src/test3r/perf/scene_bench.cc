@@ -82,6 +82,8 @@ AlignmentRow TimeAlignment(const std::string& spec, int64_t h, int64_t w, int it
   } catch (const std::exception&) {
     FailOption("ga", spec, "expected N:GRAPH, e.g. 8:complete");
   }
+  if (row.images < 2 || row.images > kMaxBenchImages)
+    FailOption("ga", spec, "N must be in [2, ", kMaxBenchImages, "]");
   row.graph = spec.substr(colon + 1);
   const std::vector<align::Edge> edges = align::MakePairs(row.images, row.graph);
   row.edges = static_cast<int>(edges.size());
@@ -136,18 +138,23 @@ std::string FormatAlignment(const std::vector<AlignmentRow>& rows) {
 }
 
 OptionTable SceneBenchOptionTable(SceneBenchOptions* o) {
-  return {model::SizeOption(&o->size),
-          {"min-images", &o->min_images, "smallest n", "images"},
-          {"max-images", &o->max_images, "largest n"},
-          {"batch-size", &o->batch_size, "pairs per decoder batch", "inference.batch_size"},
-          {"ga-iters", &o->ga_iters, "timed alignment iterations per configuration", "ga_iters"},
-          {"ga", &o->ga_configs, "alignment configurations N:GRAPH"},
-          {"skip-inference", &o->skip_inference, "alignment only (no network needed)"},
-          {"skip-ga", &o->skip_ga, "inference only"}};
+  return {
+      model::SizeOption(&o->size),
+      OptionSpec{"min-images", &o->min_images, "smallest n", "images"}.Range(2, kMaxBenchImages),
+      OptionSpec{"max-images", &o->max_images, "largest n"}.Range(2, kMaxBenchImages),
+      OptionSpec{"batch-size", &o->batch_size, "pairs per decoder batch", "inference.batch_size"}
+          .Range(1, 1024),
+      OptionSpec{"ga-iters", &o->ga_iters, "timed alignment iterations per configuration",
+                 "ga_iters"}
+          .Range(1, 100000),
+      {"ga", &o->ga_configs, "alignment configurations N:GRAPH"},
+      {"skip-inference", &o->skip_inference, "alignment only (no network needed)"},
+      {"skip-ga", &o->skip_ga, "inference only"}};
 }
 
 void RunSceneBench(const SceneBenchOptions& o, const model::RuntimeOptions& runtime,
                    const std::function<model::Dust3r()>& make_model, std::ostream& s) {
+  CheckRangesOf(o, SceneBenchOptionTable);
   model::ApplyThreads(runtime);
   model::ResolveDtype(runtime);
   s << "threads: " << at::get_num_threads() << "\n";
@@ -156,7 +163,7 @@ void RunSceneBench(const SceneBenchOptions& o, const model::RuntimeOptions& runt
     const model::InputSize input = net->config().Input(o.size);
     const int64_t w = input.size, h = input.LandscapeHeight();
     s << "inference, complete graph, " << w << "x" << h << ", batch " << o.batch_size << ", "
-      << runtime.dtype << " on " << runtime.device << "\n"
+      << model::DtypeName(runtime) << " on " << runtime.device << "\n"
       << std::flush
       << FormatSceneInference(
              TimeSceneInference(net, h, w, o.min_images, o.max_images, o.batch_size));

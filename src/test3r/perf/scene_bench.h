@@ -46,6 +46,9 @@ AlignmentRow TimeAlignment(const std::string& spec, int64_t height, int64_t widt
 std::string FormatSceneInference(const std::vector<SceneInferenceRow>& rows);
 std::string FormatAlignment(const std::vector<AlignmentRow>& rows);
 
+// The largest n of a timed scene (images for inference, N of --ga N:GRAPH).
+inline constexpr int kMaxBenchImages = 64;
+
 struct SceneBenchOptions {
   int size = 0;  // the network input (model::ModelConfig::Input)
   int min_images = 2, max_images = 8;

@@ -8,6 +8,7 @@
 
 #include "test3r/model/runtime.h"
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 #include "test3r/util/memory.h"
 
 namespace test3r::recon {
@@ -42,6 +43,13 @@ void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align:
     if (i < 0 || j < 0 || i >= n || j >= n || i == j)
       Fail("inference: bad pair (", i, ", ", j, ") for ", n, " images");
   }
+}
+
+// A NaN or Inf out of the network (weights or prompts that overflow) is an Error naming the pair,
+// not NaN cameras later.
+void CheckFiniteOutput(const model::HeadOutput& h, const std::string& what) {
+  CheckFinite(h.pts3d, "inference: " + what + " pts3d");
+  if (h.conf.defined()) CheckFinite(h.conf, "inference: " + what + " confidence");
 }
 
 bool SameShape(const at::Tensor& a, const at::Tensor& b) {
@@ -97,6 +105,8 @@ model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const 
   out.view2 = net->head(2, d.view2, e2.height, e2.width);
   Sync(device);
   t.heads = Since(start);
+  CheckFiniteOutput(out.view1, "view 1");
+  CheckFiniteOutput(out.view2, "view 2");
   return out;
 }
 
@@ -175,6 +185,14 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   }
   Sync(device);
   st.decoder_seconds += Since(start);
+  for (size_t e = 0; e < edges.size(); ++e) {
+    const std::string pair =
+        "pair (" + std::to_string(edges[e].first) + ", " + std::to_string(edges[e].second) + ")";
+    CheckFinite(out.pts3d_i[e], "inference: " + pair + " pts3d of the first image");
+    CheckFinite(out.pts3d_j[e], "inference: " + pair + " pts3d of the second image");
+    CheckFinite(out.conf_i[e], "inference: " + pair + " confidence of the first image");
+    CheckFinite(out.conf_j[e], "inference: " + pair + " confidence of the second image");
+  }
   return out;
 }
 

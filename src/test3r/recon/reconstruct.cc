@@ -15,6 +15,7 @@
 #include "test3r/pose/pnp.h"
 #include "test3r/recon/sky.h"
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 
 namespace test3r::recon {
 
@@ -83,14 +84,13 @@ align::Scene Align(const align::PairPredictions& predictions,
 }  // namespace
 
 void ReconstructOptions::Validate() const {
-  if (size < 0) FailOption("size", size, "must be >= 0 (0: the model's own input size)");
-  if (inference.batch_size < 1)
-    FailOption("inference.batch_size", inference.batch_size, "must be >= 1");
+  ReconstructOptions copy = *this;
+  OptionTable table = AlignmentOptionTable(&copy, /*scene=*/true);
+  Append(&table, PairingOptionTable(&copy));
+  table.push_back(model::SizeOption(&copy.size));
+  CheckRanges(table);
   if (align.schedule != "cosine" && align.schedule != "linear")
     FailOption("align.schedule", align.schedule, "expected cosine or linear");
-  if (align.niter < 0) FailOption("align.niter", align.niter, "must be >= 0");
-  if (!(align.lr > 0)) FailOption("align.lr", align.lr, "must be > 0");
-  if (!(focal >= 0)) FailOption("focal", focal, "must be > 0 (or 0 to estimate it)");
 }
 
 image::Resize NetworkInput(const model::ModelConfig& config, int size, bool square_ok) {
@@ -201,33 +201,44 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
   start = Clock::now();
   r.scene = Align(r.predictions, r.images, o, ga, hooks.alignment_progress, &r.used_pair_viewer);
   r.seconds.alignment = Since(start);
+  // Degenerate predictions (points behind the cameras) or too high a learning rate: an error, not
+  // NaN in the exports.
+  const std::string diverged =
+      "global alignment diverged (degenerate predictions or too high an lr): ";
+  CheckFinite(r.scene.poses_c2w, diverged + "camera poses");
+  CheckFinite(r.scene.focals, diverged + "focals");
+  for (size_t i = 0; i < r.scene.depthmaps.size(); ++i)
+    CheckFinite(r.scene.depthmaps[i], diverged + "depth map of image " + std::to_string(i));
   return r;
 }
 
 OptionTable AlignmentOptionTable(ReconstructOptions* o, bool scene) {
   align::GlobalAlignOptions& a = o->align;
   OptionTable t{
-      {"niter", &a.niter, "global-alignment iterations", "align.niter"},
+      OptionSpec{"niter", &a.niter, "global-alignment iterations", "align.niter"}.Range(0, 1000000),
       {"schedule", &a.schedule, "learning-rate schedule: cosine or linear", "align.schedule"},
-      {"lr", &a.lr, "Adam learning rate", "align.lr"},
-      {"focal", &o->focal,
-       "known focal in network pixels for every image, not optimised (0 = estimate)"}};
+      OptionSpec{"lr", &a.lr, "Adam learning rate", "align.lr"}.Above(0, 10),
+      OptionSpec{"focal", &o->focal,
+                 "known focal in network pixels for every image, not optimised (0 = estimate)"}
+          .Range(0, 1e6)};
   if (!scene) return t;
-  Append(&t,
-         {{"min-conf-thr", &a.min_conf_thr,
-           "confidence threshold of the masks (PnP pixels, exported points)", "align.min_conf_thr"},
-          {"clean-depth", &o->clean_depth,
-           "lower the confidence of points in front of more confident views (upstream "
-           "clean_pointcloud)"},
-          {"mask-sky", &o->mask_sky, "drop sky pixels (upstream's HSV sky segmentation)"}});
+  Append(&t, {OptionSpec{"min-conf-thr", &a.min_conf_thr,
+                         "confidence threshold of the masks (PnP pixels, exported points)",
+                         "align.min_conf_thr"}
+                  .Range(0, 1e6),
+              {"clean-depth", &o->clean_depth,
+               "lower the confidence of points in front of more confident views (upstream "
+               "clean_pointcloud)"},
+              {"mask-sky", &o->mask_sky, "drop sky pixels (upstream's HSV sky segmentation)"}});
   return t;
 }
 
 OptionTable PairingOptionTable(ReconstructOptions* o) {
-  return {
-      {"scene-graph", &o->scene_graph,
-       "complete, swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I", "scene_graph"},
-      {"batch-size", &o->inference.batch_size, "pairs per decoder batch", "inference.batch_size"}};
+  return {{"scene-graph", &o->scene_graph,
+           "complete, swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I", "scene_graph"},
+          OptionSpec{"batch-size", &o->inference.batch_size, "pairs per decoder batch",
+                     "inference.batch_size"}
+              .Range(1, 1024)};
 }
 
 std::string DescribeScene(const align::Scene& scene, bool pair_viewer) {
@@ -242,10 +253,6 @@ std::string DescribeScene(const align::Scene& scene, bool pair_viewer) {
   for (int64_t i = 0; i < f.size(0); ++i)
     s << " " << std::fixed << std::setprecision(2) << f[i].item<double>();
   s << "\n";
-  if (!torch::isfinite(scene.poses_c2w).all().item<bool>() ||
-      !torch::isfinite(f).all().item<bool>())
-    s << "warning: the alignment gave non-finite cameras (degenerate predictions, e.g. points "
-         "behind the cameras); the exports hold NaNs\n";
   return s.str();
 }
 

@@ -23,6 +23,7 @@ namespace test3r::synth {
 namespace {
 
 void Validate(const SynthOptions& o) {
+  CheckRangesOf(o, SynthOptionTable);
   if (o.scenes < 1 || o.views < 1)
     Fail("need at least one scene and one view, got ", o.scenes, " scenes of ", o.views, " views");
   if (o.width < 16 || o.height < 16 || o.width > 8192 || o.height > 8192) {
@@ -155,13 +156,14 @@ void WriteDataset(const SynthOptions& options, const std::string& out_dir,
 }
 
 OptionTable SynthOptionTable(SynthOptions* o) {
-  return {{"scenes", &o->scenes, "number of scenes"},
-          {"views", &o->views, "views per scene"},
-          {"seed", &o->seed, "random seed (same seed, same files)"},
-          {"width", &o->width, "image width"},
-          {"height", &o->height, "image height"},
-          {"antialias", &o->antialias, "RGB samples per pixel along each axis"},
-          {"threads", &o->threads, "rendering threads (0 = all cores)"}};
+  return {
+      OptionSpec{"scenes", &o->scenes, "number of scenes"}.Range(1, 100000),
+      OptionSpec{"views", &o->views, "views per scene"}.Range(1, 10000),
+      OptionSpec{"seed", &o->seed, "random seed (same seed, same files)"}.AnyValue(),
+      OptionSpec{"width", &o->width, "image width"}.Range(16, 8192),
+      OptionSpec{"height", &o->height, "image height"}.Range(16, 8192),
+      OptionSpec{"antialias", &o->antialias, "RGB samples per pixel along each axis"}.Range(1, 16),
+      OptionSpec{"threads", &o->threads, "rendering threads (0 = all cores)"}.Range(0, 1024)};
 }
 
 }  // namespace test3r::synth

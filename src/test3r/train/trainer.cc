@@ -106,9 +106,7 @@ std::vector<StepLog> ReadLossCsv(const std::string& path) {
 
 TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOptions& o, bool resume,
                   const TrainProgress& progress) {
-  if (o.steps <= 0) FailOption("steps", o.steps, "must be positive");
-  if (o.batch <= 0) FailOption("batch", o.batch, "must be positive");
-  if (!(o.lr > 0)) FailOption("lr", o.lr, "must be positive");
+  CheckRangesOf(o, TrainOptionTable);
   if (o.out_dir.empty()) Fail("train: no output directory");
   std::error_code ec;
   fs::create_directories(o.out_dir, ec);
@@ -238,15 +236,17 @@ std::string PlotLossPng(const std::vector<StepLog>& log) {
 OptionTable TrainOptionTable(TrainOptions* o) {
   return {
       OptionSpec{"out", &o->out_dir, "output directory (weights, loss.csv, loss.png)"}.Required(),
-      {"steps", &o->steps, "optimiser steps"},
-      {"batch", &o->batch, "pairs per step"},
-      {"lr", &o->lr, "peak learning rate"},
-      {"min-lr", &o->min_lr, "final learning rate of the cosine"},
-      {"warmup", &o->warmup_steps, "linear warm-up steps"},
-      {"weight-decay", &o->weight_decay, "AdamW weight decay (matrices only)"},
-      {"alpha", &o->alpha, "ConfLoss alpha"},
-      {"seed", &o->seed, "pair-sampling seed"},
-      {"save-every", &o->save_every, "steps between checkpoints"},
+      OptionSpec{"steps", &o->steps, "optimiser steps"}.Range(1, 10000000),
+      OptionSpec{"batch", &o->batch, "pairs per step"}.Range(1, 4096),
+      OptionSpec{"lr", &o->lr, "peak learning rate"}.Above(0, 1),
+      OptionSpec{"min-lr", &o->min_lr, "final learning rate of the cosine"}.Range(0, 1),
+      OptionSpec{"warmup", &o->warmup_steps, "linear warm-up steps"}.Range(0, 10000000),
+      OptionSpec{"weight-decay", &o->weight_decay, "AdamW weight decay (matrices only)"}.Range(0,
+                                                                                               10),
+      OptionSpec{"alpha", &o->alpha, "ConfLoss alpha"}.Above(0, 100),
+      OptionSpec{"seed", &o->seed, "pair-sampling seed"}.AnyValue(),
+      OptionSpec{"save-every", &o->save_every, "steps between checkpoints (0 = only at the end)"}
+          .Range(0, 10000000),
       {"half", &o->half_precision, "store the final weights as float16"}};
 }
 

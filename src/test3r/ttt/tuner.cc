@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "test3r/util/error.h"
+#include "test3r/util/finite.h"
 
 namespace test3r::ttt {
 
@@ -84,10 +85,8 @@ double MeanConsistency(model::Dust3r& model, const std::vector<at::Tensor>& imag
 
 TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, const TuneOptions& o,
                 const TuneProgress& progress) {
-  if (o.epochs < 1) FailOption("ttt.epochs", o.epochs, "must be >= 1");
-  if (o.accum < 1) FailOption("ttt.accum", o.accum, "must be >= 1");
-  if (!(o.lr > 0)) FailOption("ttt.lr", o.lr, "must be > 0");
-  if (o.prompt_length < 1) FailOption("ttt.prompt_length", o.prompt_length, "must be >= 1");
+  TuneRequest request{o};
+  CheckRanges(TuneOptionTable(&request));
   CheckTuningImages(images.size());
   FreezeWeights(model);
   model->eval();
@@ -141,6 +140,10 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
     result.epochs.push_back(summary);
   }
   prompts.tokens = prompts.tokens.detach();
+  if (!prompts.tokens.isfinite().all().item<bool>()) {
+    model->clear_prompts();
+    CheckFinite(prompts.tokens, "Test3R tuning diverged (try a lower learning rate): prompts");
+  }
   model->set_prompts(prompts);
   result.prompts = prompts;
   if (o.report_consistency) result.consistency_after = MeanConsistency(model, images, triplets);
@@ -151,6 +154,9 @@ void CheckTuningImages(size_t count) {
   if (count < 2)
     Fail("Test3R needs at least two images (each triplet pairs a reference with other views), got ",
          count);
+  if (count > kMaxTuningImages)
+    Fail("Test3R on ", count, " images: at most ", kMaxTuningImages,
+         " (every (ref, src1, src2) triplet is listed before --max-triplets picks from them)");
 }
 
 TuneOptions TuneRequest::Resolve() const {
@@ -167,22 +173,30 @@ OptionTable TuneOptionTable(TuneRequest* r) {
       OptionSpec{"lr", &o.lr,
                  "AdamW learning rate (paper: 7Scenes 1e-5, NRGBD 8e-5, DTU 4e-5, ETH3D 1e-5)",
                  "ttt.lr"}
-          .Prefixable(),
-      OptionSpec{"epochs", &o.epochs, "passes over the triplet set", "ttt.epochs"}.Prefixable(),
+          .Prefixable()
+          .Above(0, 1),
+      OptionSpec{"epochs", &o.epochs, "passes over the triplet set", "ttt.epochs"}
+          .Prefixable()
+          .Range(1, 10000),
       OptionSpec{"accum", &o.accum, "triplets per optimiser step (loss divided by it)", "ttt.accum"}
-          .Prefixable(),
-      {"prompt-length", &o.prompt_length, "prompt tokens per layer (Np)", "ttt.prompt_length"},
+          .Prefixable()
+          .Range(1, 10000),
+      OptionSpec{"prompt-length", &o.prompt_length, "prompt tokens per layer (Np)",
+                 "ttt.prompt_length"}
+          .Range(1, model::kMaxPromptLength),
       {"shallow", &r->shallow, "Test3R-S: one prompt set before the first layer only"},
       {"prompt-order", &r->order, "paper, or official (the Test3R repository's insertion order)"},
       {"ttt-loss", &r->loss,
        "l1 (the paper's, on raw pointmaps) or scale-invariant (each pointmap over its mean "
        "distance first, so shrinking both does not pay)",
        "ttt.loss"},
-      {"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
-       "ttt.max_triplets"},
+      OptionSpec{"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
+                 "ttt.max_triplets"}
+          .Range(1, 1000000),
       {"distinct-sources", &o.triplets.distinct_sources, "drop triplets with src1 == src2"},
       OptionSpec{"seed", &o.triplets.seed, "seed of the triplet subset and shuffles", "ttt.seed"}
-          .Prefixable()};
+          .Prefixable()
+          .AnyValue()};
 }
 
 std::string DescribeTuning(const TuneResult& r, const TuneOptions& o) {

@@ -75,7 +75,10 @@ struct TuneResult {
 // (triplets done, total, running loss)
 using TuneProgress = std::function<void(int, int, double)>;
 
-// Test3R's triplets pair a reference with other views: an Error for fewer than two images.
+// n^3 triplets are enumerated: 200 images give 8M (about 100 MB).
+inline constexpr size_t kMaxTuningImages = 200;
+// Test3R's triplets pair a reference with other views: an Error for fewer than two images (or
+// more than kMaxTuningImages).
 void CheckTuningImages(size_t count);
 
 // The per-epoch losses and (if reported) the consistency before and after, one per line.
