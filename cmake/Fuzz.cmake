@@ -11,7 +11,8 @@ set(SRC ${PROJECT_SOURCE_DIR}/src/test3r)
 add_library(test3r_parsers_fuzz STATIC
   ${SRC}/util/fs.cc
   ${SRC}/io/safetensors_format.cc ${SRC}/io/pickle.cc ${SRC}/io/python_literal.cc ${SRC}/io/json.cc
-  ${SRC}/io/ply.cc ${SRC}/model/config.cc ${SRC}/recon/cameras_json.cc)
+  ${SRC}/io/ply.cc ${SRC}/model/config.cc ${SRC}/recon/cameras_json.cc
+  ${SRC}/image/image_header.cc)
 target_include_directories(test3r_parsers_fuzz PUBLIC ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR})
 target_link_libraries(test3r_parsers_fuzz PUBLIC nlohmann_json::nlohmann_json)
 target_compile_options(test3r_parsers_fuzz PUBLIC ${FUZZ_SAN} -fsanitize=fuzzer-no-link

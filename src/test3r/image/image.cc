@@ -17,8 +17,10 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 
+#include "test3r/image/image_header.h"
 #include "test3r/image/resample.h"
 #include "test3r/util/error.h"
+#include "test3r/util/fs.h"
 
 namespace fs = std::filesystem;
 
@@ -169,6 +171,14 @@ cv::Mat ReadRgb(const std::string& path) {
   if (fs::is_directory(path, ec)) Fail("cannot read image ", path, ": is a directory");
   if (!std::ifstream(path, std::ios::binary)) {
     Fail("cannot read image ", path, ": ", std::strerror(errno));
+  }
+  {
+    const MappedFile file(path);
+    const auto dims = ReadImageDims({file.data(), file.size()});
+    if (dims && dims->width * dims->height > kMaxDecodedPixels) {
+      Fail("cannot read image ", path, ": its header declares ", dims->width, "x", dims->height,
+           " pixels, more than the ", kMaxDecodedPixels, " an image may have");
+    }
   }
   cv::Mat bgr;
   try {

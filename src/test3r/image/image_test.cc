@@ -432,6 +432,35 @@ TEST(ReadRgb, AlphaIsDroppedNotComposited) {
   fs::remove_all(dir);
 }
 
+TEST(ReadRgb, SixteenBitKeepsTheHighByte) {
+  // PIL's convert('RGB') of a 16-bit PNG and OpenCV's IMREAD_COLOR both keep value >> 8.
+  const std::string dir = testing::MakeTempDir("test3r_image_16bit");
+  const cv::Mat rgb8 = RandomRgb(30, 20, 15);
+  cv::Mat bgr8, bgr16;
+  cv::cvtColor(rgb8, bgr8, cv::COLOR_RGB2BGR);
+  bgr8.convertTo(bgr16, CV_16UC3, 257);  // v * 257: high byte v, low byte v
+  const std::string path = dir + "/deep.png";
+  ASSERT_TRUE(cv::imwrite(path, bgr16));
+  const cv::Mat read = ReadRgb(path);
+  ASSERT_EQ(read.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(read, rgb8, cv::NORM_INF), 0);
+  fs::remove_all(dir);
+}
+
+TEST(ReadRgb, RefusesAHugeHeaderBeforeDecoding) {
+  // 57 bytes that declare a 100000 x 100000 PNG: 30 GB if decoded.
+  const std::string dir = testing::MakeTempDir("test3r_image_huge");
+  std::string png("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR\0\x01\x86\xa0\0\x01\x86\xa0\x08\x02\0\0\0", 29);
+  png += std::string(28, '\0');
+  const std::string path = dir + "/huge.png";
+  WriteBytes(path, png);
+  const std::string message = ErrorMessage([&] { LoadImage(path, {512, 16}); });
+  EXPECT_NE(message.find(path), std::string::npos) << message;
+  EXPECT_NE(message.find("100000x100000"), std::string::npos) << message;
+  EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  fs::remove_all(dir);
+}
+
 TEST(ReadRgb, ErrorsNameTheFile) {
   const std::string dir = testing::MakeTempDir("test3r_image_errors");
   const std::string missing = dir + "/missing_view.jpg";
