@@ -98,18 +98,18 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   throw Error(e.Message(ReconstructKeyword(e.option())));
 }
 
-py::list Export(const PyScene& s, const Path& out_dir, bool viewer) {
+py::list Export(const PyScene& s, const Path& out_dir, bool viewer, bool overwrite) {
   const recon::ReconstructResult& r = s.result;
   // What the CLI writes: AlignmentFlags::Exports (tools/alignment_flags.cc) with default flags.
   exporter::ExportOptions e;
   e.min_conf_thr = s.options.align.min_conf_thr;
   e.pair_viewer = r.used_pair_viewer;
   e.viewer = viewer;
+  e.overwrite = overwrite;
   e.run_info = recon::DescribeRun(r, s.options);
   exporter::ExportSummary summary;
   {
     py::gil_scoped_release nogil;
-    CheckOutputDirectory(out_dir.string());
     summary = exporter::ExportScene(r.scene, r.images, out_dir.string(), e);
   }
   return py::cast(summary.files);
@@ -202,8 +202,11 @@ void RegisterScene(py::module_& m) {
           },
           "with ttt=True: mean |X1 - X2| over the triplets (before, after); else None")
       .def("export", &Export, py::arg("out_dir"), py::arg("viewer") = true,
+           py::arg("overwrite") = false,
            "Writes the files of `test3r reconstruct --out` (scene.npz/ply/glb, cameras.json,\n"
-           "sparse/0, depth/, conf/, preview/, viewer.html); returns their relative paths.");
+           "sparse/0, depth/, conf/, preview/, viewer.html); returns their relative paths.\n"
+           "A folder holding an earlier run's outputs is refused unless overwrite=True, which\n"
+           "replaces them (removing the files that run recorded and this one does not write).");
 
   const recon::ReconstructOptions d;
   m.def(

@@ -22,13 +22,15 @@ struct InferArgs {
   std::vector<std::string> images;
   std::string out, load_prompts;
   int size = 0;
+  bool overwrite = false;
 };
 
 void RunInfer(const InferArgs& a) {
   if (a.images.size() != 2) Fail("infer takes exactly two images, got ", a.images.size());
-  CheckOutputDirectory(a.out);
+  exporter::CheckPairFolder(a.out, a.overwrite);
   Stopwatch load_model;
   model::Dust3r net = MakeModel(a.source, a.runtime);
+  std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   const auto& c = net->config();
   if (!a.load_prompts.empty())
     net->set_prompts(model::LoadPrompts(a.load_prompts, c.enc_depth, c.enc_embed_dim));
@@ -42,7 +44,7 @@ void RunInfer(const InferArgs& a) {
   const Stopwatch export_time;
   const size_t points =
       exporter::ExportPair(out.view1.pts3d[0], out.view1.conf[0], out.view2.pts3d[0],
-                           out.view2.conf[0], im[0], im[1], a.out);
+                           out.view2.conf[0], im[0], im[1], a.out, a.overwrite);
   std::cout << "images: " << im[0].path << " (" << im[0].width << "x" << im[0].height << "), "
             << im[1].path << " (" << im[1].width << "x" << im[1].height << ")\n"
             << "wrote " << a.out << "/pts3d_1.npy, conf_1.npy, pts3d_2.npy, conf_2.npy, "
@@ -66,7 +68,8 @@ void RegisterInfer(CLI::App& app) {
   cmd->add_option("--out", args->out, "output directory")->required();
   AddOptions(*cmd,
              {model::SizeOption(&args->size),
-              {"load-prompts", &args->load_prompts, "Test3R prompts tuned earlier (tune --out)"}});
+              {"load-prompts", &args->load_prompts, "Test3R prompts tuned earlier (tune --out)"},
+              {"overwrite", &args->overwrite, "replace the outputs of an earlier infer in --out"}});
   cmd->callback([args] { RunInfer(*args); });
 }
 

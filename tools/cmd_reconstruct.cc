@@ -41,7 +41,7 @@ void RunReconstruct(ReconstructArgs& a) {
       a.images_dir.empty() ? a.images : image::ListImages(a.images_dir);
   if (paths.empty()) Fail("no images: give IMAGES... or --images DIR");
   a.alignment.Resolve(&o);
-  CheckOutputDirectory(a.out);
+  exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite);
   std::vector<std::string> inputs = a.source.Files();
   inputs.insert(inputs.end(), paths.begin(), paths.end());
   inputs.push_back(a.load_prompts);
@@ -53,6 +53,7 @@ void RunReconstruct(ReconstructArgs& a) {
   }
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
+  std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   const auto& c = net->config();
   if (!a.load_prompts.empty())
     net->set_prompts(model::LoadPrompts(a.load_prompts, c.enc_depth, c.enc_embed_dim));

@@ -66,7 +66,7 @@ class ReconstructCli : public ::testing::Test {
     if (!dir_.empty()) fs::remove_all(dir_);
   }
   std::string Base() const {
-    return "reconstruct --random-init " + SmallConfig() + " --size 224 --threads 1 ";
+    return "reconstruct --dtype fp32 --random-init " + SmallConfig() + " --size 224 --threads 1 ";
   }
   std::string Images() const {
     return dir_ + "/img/v0.png " + dir_ + "/img/v1.png " + dir_ + "/img/v2.png";
@@ -142,8 +142,8 @@ TEST_F(ReconstructCli, DirectoryOfMixedSizesAndALoneImage) {
   fs::copy_file(dir_ + "/portrait.png", dir_ + "/img/v3.png");
   // At 512 the landscape crops become 512x384 and the portrait 320x512 (at 224 all are square).
   const CliResult r =
-      RunCli("reconstruct --random-init " + SmallConfig() + " --threads 1 --images " + dir_ +
-             "/img --niter 3 --batch-size 4 --out " + dir_ + "/mixed");
+      RunCli("reconstruct --dtype fp32 --random-init " + SmallConfig() + " --threads 1 --images " +
+             dir_ + "/img --niter 3 --batch-size 4 --out " + dir_ + "/mixed");
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("mixed sizes"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("pairs: 12"), std::string::npos) << r.out;
@@ -226,11 +226,36 @@ TEST_F(ReconstructCli, TestTimeTrainingSavesPromptsThatLoadBack) {
   EXPECT_FALSE(fs::exists(dir_ + "/o3/scene.npz"));
 }
 
+TEST_F(ReconstructCli, ARerunNeedsOverwriteAndLeavesNoStaleFiles) {
+  const std::string out = dir_ + "/rerun";
+  ASSERT_EQ(RunCli(Base() + Images() + " --niter 2 --no-viewer --out " + out).rc, 0);
+  ASSERT_TRUE(fs::exists(out + "/depth/002.npy"));
+  fs::create_directories(out + "/notes");
+  test3r::WriteFileAtomic(out + "/notes/mine.txt", "a user's file");
+  const auto before = fs::last_write_time(out + "/scene.ply");
+
+  const std::string two = dir_ + "/img/v0.png " + dir_ + "/img/v1.png";
+  ExpectOneLineError(RunCli(Base() + two + " --niter 2 --no-viewer --out " + out), "--overwrite");
+  EXPECT_EQ(fs::last_write_time(out + "/scene.ply"), before);  // the earlier run is untouched
+  EXPECT_TRUE(fs::exists(out + "/depth/002.npy"));
+
+  ASSERT_EQ(RunCli(Base() + two + " --niter 2 --no-viewer --overwrite --out " + out).rc, 0);
+  EXPECT_EQ(Cameras(out)["images"].size(), 2u);
+  EXPECT_TRUE(fs::exists(out + "/depth/001.npy"));
+  for (const char* stale :
+       {"depth/002.npy", "depth/002.png", "conf/002.npy", "preview/002_depth.png"})
+    EXPECT_FALSE(fs::exists(out + "/" + stale)) << stale;
+  EXPECT_TRUE(fs::exists(out + "/notes/mine.txt"));  // not recorded by a run: kept
+  for (const auto& entry : fs::directory_iterator(out))
+    EXPECT_EQ(entry.path().filename().string().rfind(".test3r-unfinished", 0), std::string::npos);
+}
+
 TEST_F(ReconstructCli, HelpShowsTheDefaults) {
   const CliResult r = RunCli("reconstruct --help");
   EXPECT_EQ(r.rc, 0);
   for (const char* s : {"--niter", "300", "cosine", "complete", "--min-conf-thr", "--batch-size",
-                        "--save-pairs", "--mask-sky", "--clean-depth", "--poses", "--focal"})
+                        "--save-pairs", "--mask-sky", "--clean-depth", "--poses", "--focal",
+                        "--overwrite", "[0, 1000000]", "(0, 10]"})
     EXPECT_NE(r.out.find(s), std::string::npos) << s;
 }
 

@@ -34,7 +34,7 @@ def main():
             before, after = scene.ttt_consistency
             print(f"  Test3R consistency |X1 - X2|: {before:.5f} -> {after:.5f}")
         print("  focals (network pixels):", " ".join(f"{f:.1f}" for f in scene.focals))
-        scene.export(f"{out}/{name}")
+        scene.export(f"{out}/{name}", overwrite=True)  # a rerun replaces its own outputs
         print(f"  wrote {out}/{name}/scene.ply (open {out}/{name}/viewer.html in a browser)")
 
 

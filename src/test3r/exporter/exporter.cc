@@ -19,12 +19,21 @@
 #include "test3r/io/ply.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/output_folder.h"
 #include "test3r/viewer/scene_adapter.h"
 #include "test3r/viewer/viewer.h"
 
 namespace fs = std::filesystem;
 
 namespace test3r::exporter {
+namespace {
+// Top-level entries of the folders ExportScene and ExportPair write.
+const std::vector<std::string> kSceneOutputNames = {"scene.npz",   "scene.ply", "scene.glb",
+                                                    "viewer.html", "sparse",    "cameras.json",
+                                                    "depth",       "conf",      "preview"};
+const std::vector<std::string> kPairOutputNames = {"pts3d_1.npy", "conf_1.npy", "pts3d_2.npy",
+                                                   "conf_2.npy", "preview.ply"};
+}  // namespace
 
 std::array<std::array<double, 3>, 3> Intrinsics::Matrix() const {
   return {{{fx, 0, cx}, {0, fy, cy}, {0, 0, 1}}};
@@ -217,8 +226,8 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
                           const std::string& out_dir, const ExportOptions& options) {
   torch::NoGradGuard no_grad;
   const std::vector<View> views = internal::PrepareViews(scene, images);
-  const fs::path out(out_dir);
-  MakeDir(out);
+  OutputFolder folder(out_dir, kSceneOutputNames, options.overwrite);
+  const fs::path out(folder.staging());
   ExportSummary summary;
   auto rel = [&](const std::string& r) {
     summary.files.push_back(r);
@@ -237,7 +246,7 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
     viewer::ViewerOptions page;
     page.max_points = options.viewer_points;
     page.conf_threshold = options.min_conf_thr;
-    page.title = "test3r: " + out.filename().string();
+    page.title = "test3r: " + fs::path(out_dir).lexically_normal().filename().string();
     viewer::WriteViewerHtml(rel("viewer.html"),
                             viewer::MakeViewerScene(scene, images, options.run_info), page);
   }
@@ -326,8 +335,9 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
       list.push_back(e);
     }
     j["images"] = list;
-    WriteFileAtomic(rel("cameras.json"), io::DumpJsonWithInfinity(j) + "\n");
+    WriteFileAtomic(rel("cameras.json"), io::DumpJson(j) + "\n");
   }
+  folder.Commit(summary.files);
   return summary;
 }
 
@@ -347,9 +357,9 @@ void AppendPoints(const at::Tensor& pts, const at::Tensor& conf, const at::Tenso
 
 size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at::Tensor& pts3d_2,
                   const at::Tensor& conf_2, const image::Image& image1, const image::Image& image2,
-                  const std::string& out_dir) {
-  MakeDir(out_dir);
-  const fs::path out(out_dir);
+                  const std::string& out_dir, bool overwrite) {
+  OutputFolder folder(out_dir, kPairOutputNames, overwrite);
+  const fs::path out(folder.staging());
   io::SaveNpy((out / "pts3d_1.npy").string(), pts3d_1.to(torch::kFloat32));
   io::SaveNpy((out / "conf_1.npy").string(), conf_1.to(torch::kFloat32));
   io::SaveNpy((out / "pts3d_2.npy").string(), pts3d_2.to(torch::kFloat32));
@@ -358,15 +368,30 @@ size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at:
   AppendPoints(pts3d_1, conf_1, image1.rgb, &cloud);
   AppendPoints(pts3d_2, conf_2, image2.rgb, &cloud);
   io::WritePly((out / "preview.ply").string(), cloud);
+  folder.Commit(kPairOutputNames);
   return cloud.size();
 }
 
+void CheckSceneFolder(const std::string& dir, bool overwrite) {
+  CheckOutputFolder(dir, kSceneOutputNames, overwrite);
+}
+
+void CheckPairFolder(const std::string& dir, bool overwrite) {
+  CheckOutputFolder(dir, kPairOutputNames, overwrite);
+}
+
 OptionTable ExportOptionTable(ExportOptions* o) {
-  return {
-      {"cam-size", &o->cam_size, "camera frustum depth in scene.glb (0 = automatic)"},
-      {"colmap-points", &o->colmap_max_points, "at most this many points in sparse/0/points3D.txt"},
-      {"viewer-points", &o->viewer_points,
-       "at most this many points in viewer.html (a uniform subsample above)"}};
+  return {{"overwrite", &o->overwrite,
+           "replace the outputs of an earlier run in the output folder (the files it recorded and "
+           "this run does not write are removed)"},
+          OptionSpec{"cam-size", &o->cam_size, "camera frustum depth in scene.glb (0 = automatic)"}
+              .Range(0, 1e6),
+          OptionSpec{"colmap-points", &o->colmap_max_points,
+                     "at most this many points in sparse/0/points3D.txt"}
+              .Range(0, 100000000),
+          OptionSpec{"viewer-points", &o->viewer_points,
+                     "at most this many points in viewer.html (a uniform subsample above)"}
+              .Range(0, kMaxViewerPoints)};
 }
 
 std::string DescribeExport(const ExportSummary& s, const std::string& out) {

@@ -22,6 +22,7 @@
 #include "test3r/io/ply.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/output_folder.h"
 #include "test3r/util/testing.h"
 #include "test3r/viewer/scene_adapter.h"
 #include "test3r/viewer/viewer.h"
@@ -125,8 +126,11 @@ TEST_F(Export, WritesEveryFile) {
         "conf/001.npy", "preview/000_depth.png", "preview/002_conf.png", "viewer.html"})
     EXPECT_TRUE(fs::exists(Out() + "/" + f)) << f;
   EXPECT_EQ(s.files.size(), 8u + 5u * kN);
-  for (const auto& e : fs::recursive_directory_iterator(Out()))  // no temporary left behind
+  for (const auto& e : fs::recursive_directory_iterator(Out())) {  // no temporary left behind
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+    EXPECT_EQ(e.path().filename().string().find("unfinished"), std::string::npos) << e.path();
+  }
+  EXPECT_EQ(RecordedOutputs(Out()), s.files);  // the record lists exactly what was written
 }
 
 // viewer.html holds every point with its confidence; at the export threshold the page draws
