@@ -217,16 +217,19 @@ void RegisterModel(py::module_& m) {
                     "A DUSt3R network, loaded once. weights: a model directory (model.safetensors "
                     "+ config.json), a .safetensors file or an official .pth (default: the bundled "
                     "models/test3r_small); random_init: a config.json built with random weights "
-                    "(seed). device 'cpu' or 'cuda', dtype 'fp32', 'bf16', 'fp16' (CUDA) or "
-                    "'auto', threads: LibTorch intra-op threads (None or 0 = all cores).")
+                    "(seed). device 'cpu' or 'cuda', dtype 'auto' (bf16 on CPUs with native bf16 "
+                    "and on CUDA, fp32 elsewhere), 'fp32', 'bf16' or 'fp16' (CUDA), threads: "
+                    "LibTorch intra-op threads (None or 0 = all cores).")
       .def(py::init(&MakeModel), py::arg("weights") = py::none(),
            py::arg("random_init") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu",
-           py::arg("dtype") = "fp32", py::arg("threads") = py::none())
+           py::arg("dtype") = "auto", py::arg("threads") = py::none())
       .def_property_readonly("config", &Config, "the architecture (config.json keys), a dict")
       .def_property_readonly("num_parameters", &NumParameters)
       .def_property_readonly(
           "device", [](const Model& m) { return m.runtime.device; }, "'cpu' or 'cuda'")
-      .def_property_readonly("dtype", [](const Model& m) { return m.runtime.dtype; })
+      .def_property_readonly(
+          "dtype", [](const Model& m) { return model::DtypeName(m.runtime); },
+          "the transformer's dtype in use: 'fp32', 'bf16' or 'fp16' (what 'auto' chose)")
       .def("infer", &Infer, py::arg("image1"), py::arg("image2"), py::arg("size") = py::none(),
            "The network on one pair, as `test3r infer`: a dict of float32 arrays pts3d_1 [H,W,3],\n"
            "conf_1 [H,W], pts3d_2 [H,W,3] (view 2 in camera 1's frame), conf_2 [H,W]. Images are\n"

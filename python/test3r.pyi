@@ -42,7 +42,7 @@ class Model:
         random_init: Optional[PathLike] = None,
         seed: int = 0,
         device: str = "cpu",
-        dtype: str = "fp32",
+        dtype: str = "auto",
         threads: Optional[int] = None,
     ) -> None: ...
     @property
@@ -108,7 +108,7 @@ class Scene:
     def seconds(self) -> Dict[str, float]: ...
     @property
     def ttt_consistency(self) -> Optional[Tuple[float, float]]: ...
-    def export(self, out_dir: PathLike, viewer: bool = True) -> List[str]: ...
+    def export(self, out_dir: PathLike, viewer: bool = True, overwrite: bool = False) -> List[str]: ...
 
 def reconstruct(
     model: Model,

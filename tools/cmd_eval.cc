@@ -47,6 +47,7 @@ void RunEval(EvalArgs& a) {
                         o.shard)
           .size());
   model::Dust3r net = MakeModel(a.source, a.runtime);
+  std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
 
   ProgressBar bar("eval " + a.dataset, total);
   std::string current, last;

@@ -30,6 +30,7 @@ void RunTune(const TuneArgs& a) {
   CheckNotAnInput(a.out, inputs, "--out");
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
+  std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   std::vector<at::Tensor> images;
   for (const auto& im : recon::LoadImages(a.images, recon::NetworkInput(net->config(), a.size)))
     images.push_back(im.tensor.to(model::ModelDevice(net)));

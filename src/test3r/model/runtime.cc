@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "test3r/model/weights.h"
+#include "test3r/util/cpu.h"
 #include "test3r/util/error.h"
 
 namespace test3r::model {
@@ -22,6 +23,12 @@ c10::Device ResolveDevice(const RuntimeOptions& o) {
 }
 
 at::ScalarType ResolveDtype(const RuntimeOptions& o) {
+  if (o.dtype == "auto") {
+    // bf16 matrix products run several times the fp32 rate only with native bf16; emulated, they
+    // are slower than fp32.
+    if (ResolveDevice(o).is_cuda()) return torch::kBFloat16;
+    return HostCpu().NativeBf16() ? torch::kBFloat16 : torch::kFloat32;
+  }
   if (o.dtype == "fp32") return torch::kFloat32;
   if (o.dtype == "bf16") return torch::kBFloat16;
   if (o.dtype == "fp16") {
@@ -32,11 +39,31 @@ at::ScalarType ResolveDtype(const RuntimeOptions& o) {
     }
     return torch::kFloat16;
   }
-  FailOption("dtype", o.dtype, "expected fp32, bf16 or fp16");
+  FailOption("dtype", o.dtype, "expected auto, fp32, bf16 or fp16");
+}
+
+std::string DtypeName(const RuntimeOptions& o) {
+  const at::ScalarType t = ResolveDtype(o);
+  return t == torch::kFloat32 ? "fp32" : t == torch::kBFloat16 ? "bf16" : "fp16";
+}
+
+std::string DescribeRuntime(const RuntimeOptions& o) {
+  std::string dtype = DtypeName(o);
+  if (o.dtype == "auto") {
+    if (ResolveDevice(o).is_cuda())
+      dtype += " (auto: CUDA)";
+    else
+      dtype += " (auto: " + HostCpu().model +
+               (HostCpu().NativeBf16() ? " has native bf16: " + HostCpu().Flags()
+                                       : " has no native bf16") +
+               ")";
+  }
+  return "device " + o.device + ", dtype " + dtype + ", " + std::to_string(at::get_num_threads()) +
+         " threads";
 }
 
 void ApplyThreads(const RuntimeOptions& o) {
-  if (o.threads < 0) FailOption("threads", o.threads, "must be >= 0");
+  CheckRangesOf(o, [](RuntimeOptions* r) { return RuntimeOptionTable(r); });
   const int n = o.threads > 0 ? o.threads
                               : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   torch::set_num_threads(n);
@@ -58,8 +85,11 @@ c10::Device ModelDevice(Dust3r& model) {
 OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
   OptionTable t{{"device", &o->device, "cpu or cuda"}};
   if (with_dtype)
-    t.push_back({"dtype", &o->dtype, "fp32, bf16 or fp16 (fp16: CUDA only) for the transformer"});
-  t.push_back({"threads", &o->threads, "LibTorch intra-op threads (0 = all cores)"});
+    t.push_back({"dtype", &o->dtype,
+                 "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
+                 "elsewhere), fp32, bf16 or fp16 (CUDA only) for the transformer"});
+  t.push_back(OptionSpec{"threads", &o->threads, "LibTorch intra-op threads (0 = all cores)"}.Range(
+      0, 1024));
   return t;
 }
 

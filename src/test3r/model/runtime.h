@@ -16,9 +16,17 @@ namespace test3r::model {
 
 struct RuntimeOptions {
   std::string device = "cpu";  // cpu | cuda
-  std::string dtype =
-      "fp32";       // fp32 | bf16 | fp16 (encoder and decoder; heads stay fp32 as upstream)
+  // auto | fp32 | bf16 | fp16 (encoder and decoder; heads stay fp32 as upstream). auto: bf16 where
+  // the CPU has native bf16 matrix kernels (AVX512-BF16 or AMX) and on CUDA, fp32 elsewhere.
+  std::string dtype = "auto";
   int threads = 0;  // LibTorch intra-op threads; 0 = all cores
+
+  // train and demo state their figures in fp32: fp32 unless asked otherwise.
+  static RuntimeOptions Fp32() {
+    RuntimeOptions o;
+    o.dtype = "fp32";
+    return o;
+  }
 };
 
 // Validates the options (cuda only when this LibTorch build has it; fp16 refused on CPU, since
@@ -28,6 +36,11 @@ c10::Device ResolveDevice(const RuntimeOptions& options);
 // Where the model's weights are (CPU for a model without parameters).
 c10::Device ModelDevice(Dust3r& model);
 at::ScalarType ResolveDtype(const RuntimeOptions& options);
+// "fp32" / "bf16" / "fp16": what ResolveDtype gives.
+std::string DtypeName(const RuntimeOptions& options);
+// "device cpu, dtype fp32 (auto: AMD EPYC has no native bf16), 2 threads": what a command prints
+// once the model is placed.
+std::string DescribeRuntime(const RuntimeOptions& options);
 void ApplyThreads(const RuntimeOptions& options);
 
 // device, dtype (unless the command has no dtype choice) and threads.
