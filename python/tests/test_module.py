@@ -62,6 +62,16 @@ def synth_views(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def demo_views(tmp_path_factory):
+    """The demo's held-out scene (DemoOptions: seed 4242, pastel, 5 views, focal 1.2-1.6 widths) at
+    the bundled model's input size."""
+    d = tmp_path_factory.mktemp("demo_scene")
+    run_cli("synth", "--out", d, "--scenes", 1, "--views", 5, "--seed", 4242, "--style", "pastel",
+            "--focal-range", "1.2,1.6", "--width", 128, "--height", 96, "--threads", 1)
+    return sorted((d / "scene_000" / "seq-01").glob("frame-*.color.png"))
+
+
+@pytest.fixture(scope="module")
 def random_model():
     return test3r.Model(random_init=str(RANDOM_CONFIG), dtype="fp32", threads=1)
 
@@ -76,6 +86,11 @@ def test_model_properties(random_model):
     assert c["enc_depth"] == 4 and c["enc_embed_dim"] == 192
     assert random_model.num_parameters > 0
     assert random_model.prompts is None
+    assert random_model.dtype == "fp32"
+    # The default, auto: bf16 only on CPUs with native bf16 (the CLI prints the same choice).
+    cli = run_cli("bench", "--random-init", RANDOM_CONFIG, "--size", SIZE, "--iters", 1, "--json")
+    auto = test3r.Model(random_init=str(RANDOM_CONFIG), threads=1)
+    assert auto.dtype == json.loads(cli)["dtype"] and auto.dtype in ("fp32", "bf16")
 
 
 def test_infer_equals_cli_bit_for_bit(random_model, samples, tmp_path):
@@ -118,11 +133,45 @@ def test_reconstruct_equals_cli(bundled_model, synth_views, tmp_path):
 
     files = scene.export(tmp_path / "py", viewer=False)
     cli_files = sorted(str(p.relative_to(tmp_path / "cli")) for p in (tmp_path / "cli").rglob("*")
-                       if p.is_file())
+                       if p.is_file() and p.name != ".test3r-outputs.json")
     assert sorted(files) == cli_files
     for i in range(3):
         np.testing.assert_array_equal(np.load(tmp_path / "py" / "depth" / f"{i:03d}.npy"),
                                       np.load(tmp_path / "cli" / "depth" / f"{i:03d}.npy"))
+
+
+def test_tune_and_reconstruct_with_test3r_on_the_demo_scene_match_cli(bundled_model, demo_views,
+                                                                      tmp_path):
+    ttt = ["--ttt-epochs", 1, "--max-triplets", 6, "--ttt-lr", 1e-4]
+    out = run_cli("reconstruct", "--weights", BUNDLED, "--dtype", "fp32", "--threads", 1,
+                  "--niter", 20, "--no-viewer", "--ttt", *ttt, "--save-prompts",
+                  tmp_path / "cli.safetensors", *demo_views, "--out", tmp_path / "cli")
+    scene = test3r.reconstruct(bundled_model, demo_views, niter=20, ttt=True, ttt_epochs=1,
+                               max_triplets=6, ttt_lr=1e-4)
+    # The model keeps the scene's tuned prompts (as after tune()): those the CLI saved.
+    cli_prompts = test3r.Prompts.load(tmp_path / "cli.safetensors").tokens
+    assert np.array_equal(bundled_model.prompts.tokens, cli_prompts)
+    bundled_model.clear_prompts()
+    cams = json.loads((tmp_path / "cli" / "cameras.json").read_text())["images"]
+    assert len(cams) == 5 and scene.depth[0].shape == (96, 128)
+    np.testing.assert_allclose(scene.focals, [c["focal"] for c in cams], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(scene.cams_to_world, [c["cam_to_world"] for c in cams], rtol=0,
+                               atol=1e-6)
+    before, after = scene.ttt_consistency
+    line = next(l for l in out.splitlines() if l.startswith("consistency"))
+    assert f"before {before:.5g}" in line and f"after {after:.5g}" in line, line
+    assert after < before
+
+    # tune() alone: the prompts of `test3r tune` and of reconstruct --save-prompts, bit for bit.
+    run_cli("tune", "--weights", BUNDLED, "--dtype", "fp32", "--threads", 1, "--epochs", 1,
+            "--max-triplets", 6, "--lr", 1e-4, *demo_views, "--out", tmp_path / "tune.safetensors")
+    prompts = bundled_model.tune(demo_views, epochs=1, max_triplets=6, lr=1e-4)
+    try:
+        for cli in ("tune.safetensors", "cli.safetensors"):
+            assert np.array_equal(prompts.tokens, test3r.Prompts.load(tmp_path / cli).tokens), cli
+        assert np.array_equal(bundled_model.prompts.tokens, prompts.tokens)
+    finally:
+        bundled_model.clear_prompts()
 
 
 def test_metrics_equal_cli(tmp_path):
@@ -167,9 +216,9 @@ def test_errors(random_model, samples, tmp_path):
         random_model.infer(tmp_path / "missing.png", samples[0])
     with pytest.raises(FileNotFoundError, match="no_model_here"):
         test3r.Model(weights=tmp_path / "no_model_here")
-    with pytest.raises(test3r.Error, match="^lr -1: must be > 0"):
+    with pytest.raises(test3r.Error, match=r"^lr -1: must be in \(0, 1\]"):
         random_model.tune(samples, lr=-1, size=SIZE)
-    with pytest.raises(ValueError, match="^ttt_epochs 0: must be >= 1"):
+    with pytest.raises(ValueError, match=r"^ttt_epochs 0: must be in \[1, 10000\]"):
         test3r.reconstruct(random_model, samples, ttt=True, ttt_epochs=0)
     with pytest.raises(ValueError, match="uint8"):
         random_model.infer(np.zeros((8, 8, 3), np.float32), samples[0])
