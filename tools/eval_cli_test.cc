@@ -112,7 +112,7 @@ TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_TRUE(fs::exists(data + "/scene_001/seq-01/frame-000002.color.png"));
   fs::remove(data + "/scene_000/seq-01/frame-000001.pose.txt");
-  r = RunCli("eval --dataset synthetic --root " + data + " --random-init " + source +
+  r = RunCli("eval --dataset synthetic --root " + data + " --dtype fp32 --random-init " + source +
              "/configs/small_random.json --size 128 --niter 5 --focal 110 --threads 2 --out " +
              dir_ + "/out --method tiny");
   ASSERT_EQ(r.rc, 0) << r.err;
@@ -130,14 +130,14 @@ TEST_F(CliTest, SynthThenEvalWithABrokenScene) {
 
   // Every scene failing is a failed run, with its table and records still written.
   fs::remove(data + "/scene_001/seq-01/frame-000001.pose.txt");
-  r = RunCli("eval --dataset synthetic --root " + data + " --random-init " + source +
+  r = RunCli("eval --dataset synthetic --root " + data + " --dtype fp32 --random-init " + source +
              "/configs/small_random.json --size 128 --niter 5 --threads 2 --out " + dir_ +
              "/out_failed");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find("eval: all 2 scenes failed"), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(dir_ + "/out_failed/synthetic/results.csv"));
 
-  r = RunCli("eval --dataset nope --root " + data + " --random-init " + source +
+  r = RunCli("eval --dataset nope --root " + data + " --dtype fp32 --random-init " + source +
              "/configs/small_random.json --out " + dir_ + "/out");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find("unknown dataset 'nope'"), std::string::npos) << r.err;
@@ -151,7 +151,8 @@ TEST_F(CliTest, EvalWithTestTimeTrainingSavesAndReloadsPrompts) {
   CliResult r =
       RunCli("synth --out " + data + " --scenes 1 --views 3 --seed 5 --width 64 --height 48");
   ASSERT_EQ(r.rc, 0) << r.err;
-  const std::string base = "eval --dataset synthetic --root " + data + " --random-init " + source +
+  const std::string base = "eval --dataset synthetic --root " + data +
+                           " --dtype fp32 --random-init " + source +
                            "/configs/small_random.json --size 64 --niter 5 --threads 2 ";
   r = RunCli(base + "--ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 6 " +
              "--save-prompts " + dir_ + "/prompts --out " + dir_ + "/ttt");
@@ -175,8 +176,8 @@ std::string SynthAndEvalArgs(const std::string& dir, int scenes) {
   const CliResult r = RunCli("synth --out " + dir + "/data --scenes " + std::to_string(scenes) +
                              " --views 3 --seed 4 --width 64 --height 48");
   EXPECT_EQ(r.rc, 0) << r.err;
-  return "eval --dataset synthetic --root " + dir + "/data --random-init " + SmallConfig() +
-         " --size 64 --niter 5 --focal 55 --threads 1 --method tiny ";
+  return "eval --dataset synthetic --root " + dir + "/data --dtype fp32 --random-init " +
+         SmallConfig() + " --size 64 --niter 5 --focal 55 --threads 1 --method tiny ";
 }
 
 TEST_F(CliTest, EvalResumedAfterSigkillGivesTheTablesOfAnUninterruptedRun) {
