@@ -6,7 +6,6 @@
 
 #include "commands.h"
 #include "runtime_flags.h"
-#include "test3r/model/prompts.h"
 #include "test3r/perf/network_bench.h"
 
 namespace test3r::cli {

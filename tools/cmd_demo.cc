@@ -35,7 +35,7 @@ void RunDemo(DemoArgs& a) {
   o.focal_min = a.focal_range[0];
   o.focal_max = a.focal_range[1];
   o.tune = a.tune.Resolve();
-  model::Dust3r net = MakeModel({a.weights, "", 0}, a.runtime);
+  model::Dust3r net = MakeModel({a.weights, "", 0, ""}, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
 
   std::optional<ProgressBar> bar;

@@ -1,20 +1,14 @@
 // test3r eval: the paper's evaluations (Table 1: 3D reconstruction on 7Scenes / NRGBD / synthetic
 // scenes; Table 2: multi-view depth on DTU / ETH3D) for a model, scene by scene.
 
-#include <filesystem>
-#include <iomanip>
 #include <iostream>
 #include <memory>
-#include <sstream>
 
 #include "alignment_flags.h"
 #include "commands.h"
-#include "output.h"
 #include "runtime_flags.h"
 #include "test3r/eval/model_eval.h"
 #include "test3r/util/error.h"
-
-namespace fs = std::filesystem;
 
 namespace test3r::cli {
 namespace {
@@ -48,38 +42,11 @@ void RunEval(EvalArgs& a) {
           .size());
   model::Dust3r net = MakeModel(a.source, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
-
-  ProgressBar bar("eval " + a.dataset, total);
-  std::string current, last;
-  int done = 0;
-  recon::ReconstructHooks hooks;
-  hooks.alignment_progress = [&](int iteration, double) {
-    if (iteration % 10 == 0)
-      bar.Update(done, current + " align " + std::to_string(iteration) + "/" +
-                           std::to_string(a.model.recon.align.niter));
-  };
-  hooks.ttt_progress = [&](int triplet, int triplets, double loss) {
-    std::ostringstream s;
-    s << current << " ttt " << triplet << "/" << triplets << " loss " << std::setprecision(3)
-      << loss;
-    bar.Update(done, s.str());
-  };
-  const eval::SceneProgress progress = [&](int index, int, const std::string& scene,
-                                           const eval::SceneResult* result) {
-    current = scene;
-    done = index;
-    if (result == nullptr) return bar.Update(done, scene);
-    if (!result->rerun_reason.empty())
-      std::cerr << "\n"
-                << scene << ": re-run, its earlier file is " << result->rerun_reason << "\n";
-    if (result->resumed) std::cerr << "\n" << scene << ": skipped (done)\n";
-    if (!result->ok && !result->resumed)
-      std::cerr << "\n" << scene << " failed: " << result->error << "\n";
-    last = scene + " " + eval::SceneStatus(*result, o.dataset);
-    if (done < total) bar.Update(done, last);  // Finish draws the last one
-  };
-  const eval::ModelEvalResult r = eval::EvaluateModel(net, o, a.model, progress, hooks);
-  bar.Finish(last);
+  eval::EvalTextProgress text("eval " + a.dataset, total, a.model.recon.align.niter, o.dataset,
+                              std::cerr);
+  const eval::ModelEvalResult r =
+      eval::EvaluateModel(net, o, a.model, text.progress(), text.hooks());
+  text.Finish();
   std::cout << eval::DescribeModelEval(r, o);
   if (!r.summary.scenes.empty() && r.summary.succeeded == 0)
     Fail("eval: all ", r.summary.scenes.size(), " scenes failed (their errors are in results.csv)");

@@ -6,7 +6,6 @@
 #include "commands.h"
 #include "runtime_flags.h"
 #include "test3r/exporter/exporter.h"
-#include "test3r/model/prompts.h"
 #include "test3r/recon/inference.h"
 #include "test3r/recon/reconstruct.h"
 #include "test3r/util/error.h"
@@ -20,7 +19,7 @@ struct InferArgs {
   ModelSource source;
   model::RuntimeOptions runtime;
   std::vector<std::string> images;
-  std::string out, load_prompts;
+  std::string out;
   int size = 0;
   bool overwrite = false;
 };
@@ -32,8 +31,6 @@ void RunInfer(const InferArgs& a) {
   model::Dust3r net = MakeModel(a.source, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   const auto& c = net->config();
-  if (!a.load_prompts.empty())
-    net->set_prompts(model::LoadPrompts(a.load_prompts, c.enc_depth, c.enc_embed_dim));
   const double model_seconds = load_model.Seconds();
   const Stopwatch load_images;
   const std::vector<image::Image> im = recon::LoadImages(a.images, recon::NetworkInput(c, a.size));
@@ -68,7 +65,7 @@ void RegisterInfer(CLI::App& app) {
   cmd->add_option("--out", args->out, "output directory")->required();
   AddOptions(*cmd,
              {model::SizeOption(&args->size),
-              {"load-prompts", &args->load_prompts, "Test3R prompts tuned earlier (tune --out)"},
+              {"load-prompts", &args->source.prompts, "Test3R prompts tuned earlier (tune --out)"},
               {"overwrite", &args->overwrite, "replace the outputs of an earlier infer in --out"}});
   cmd->callback([args] { RunInfer(*args); });
 }

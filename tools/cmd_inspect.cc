@@ -4,7 +4,6 @@
 
 #include "commands.h"
 #include "runtime_flags.h"
-#include "test3r/model/prompts.h"
 #include "test3r/model/weights.h"
 #include "test3r/ttt/tuner.h"
 

@@ -9,7 +9,6 @@
 #include "output.h"
 #include "runtime_flags.h"
 #include "test3r/image/image.h"
-#include "test3r/model/prompts.h"
 #include "test3r/recon/pairs_file.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
@@ -22,7 +21,7 @@ struct ReconstructArgs {
   ModelSource source;
   model::RuntimeOptions runtime;
   std::vector<std::string> images;
-  std::string images_dir, out, save_pairs, save_prompts, load_prompts;
+  std::string images_dir, out, save_pairs, save_prompts;
   bool save_pairs_images = false;
   recon::ReconstructOptions options;
   AlignmentFlags alignment;
@@ -32,7 +31,7 @@ struct ReconstructArgs {
 
 void RunReconstruct(ReconstructArgs& a) {
   recon::ReconstructOptions& o = a.options;
-  if (a.ttt && !a.load_prompts.empty()) Fail("give --ttt or --load-prompts, not both");
+  if (a.ttt && !a.source.prompts.empty()) Fail("give --ttt or --load-prompts, not both");
   if (!a.save_prompts.empty() && !a.ttt) Fail("--save-prompts needs --ttt");
   if (a.ttt) o.ttt = a.tune.Resolve();
   o.Validate();
@@ -44,7 +43,6 @@ void RunReconstruct(ReconstructArgs& a) {
   exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite);
   std::vector<std::string> inputs = a.source.Files();
   inputs.insert(inputs.end(), paths.begin(), paths.end());
-  inputs.push_back(a.load_prompts);
   for (const auto& [file, flag] :
        {std::pair{a.save_pairs, "--save-pairs"}, std::pair{a.save_prompts, "--save-prompts"}}) {
     if (file.empty()) continue;
@@ -54,9 +52,6 @@ void RunReconstruct(ReconstructArgs& a) {
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
-  const auto& c = net->config();
-  if (!a.load_prompts.empty())
-    net->set_prompts(model::LoadPrompts(a.load_prompts, c.enc_depth, c.enc_embed_dim));
 
   std::optional<ProgressBar> ttt_bar, infer_bar, align_bar;
   const double model_load = load_time.Seconds();
@@ -118,7 +113,7 @@ void RegisterReconstruct(CLI::App& app) {
                      "Test3R: tune visual prompts on the images' triplets before the inference"}});
   AddOptions(*cmd, ttt::TuneOptionTable(&args->tune), "ttt-");
   AddOptions(*cmd, {{"save-prompts", &args->save_prompts, "with --ttt: write the tuned prompts"},
-                    {"load-prompts", &args->load_prompts,
+                    {"load-prompts", &args->source.prompts,
                      "use prompts tuned earlier (tune / reconstruct --save-prompts) without "
                      "tuning"}});
   cmd->callback([args] { RunReconstruct(*args); });

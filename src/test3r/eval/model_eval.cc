@@ -9,6 +9,7 @@
 #include "test3r/model/prompts.h"
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
+#include "test3r/util/progress.h"
 
 namespace fs = std::filesystem;
 
@@ -218,5 +219,60 @@ std::string DescribeModelEval(const ModelEvalResult& r, const EvalOptions& o) {
   s << DescribeSummary(r.summary, o.out_dir);
   return s.str();
 }
+
+struct EvalTextProgress::State {
+  State(const std::string& label, int scenes) : bar(label, scenes), total(scenes) {}
+  ProgressBar bar;
+  int total, niter = 0, done = 0;
+  DatasetKind dataset{};
+  std::ostream* err = nullptr;
+  std::string current, last;
+};
+
+EvalTextProgress::EvalTextProgress(const std::string& label, int scenes, int align_iterations,
+                                   DatasetKind dataset, std::ostream& err)
+    : state_(std::make_unique<State>(label, scenes)) {
+  state_->niter = align_iterations;
+  state_->dataset = dataset;
+  state_->err = &err;
+}
+
+EvalTextProgress::~EvalTextProgress() = default;
+
+SceneProgress EvalTextProgress::progress() {
+  State* s = state_.get();
+  return [s](int index, int, const std::string& scene, const SceneResult* result) {
+    s->current = scene;
+    s->done = index;
+    if (result == nullptr) return s->bar.Update(s->done, scene);
+    std::ostream& err = *s->err;
+    if (!result->rerun_reason.empty())
+      err << "\n" << scene << ": re-run, its earlier file is " << result->rerun_reason << "\n";
+    if (result->resumed) err << "\n" << scene << ": skipped (done)\n";
+    if (!result->ok && !result->resumed)
+      err << "\n" << scene << " failed: " << result->error << "\n";
+    s->last = scene + " " + SceneStatus(*result, s->dataset);
+    if (s->done < s->total) s->bar.Update(s->done, s->last);  // Finish draws the last one
+  };
+}
+
+recon::ReconstructHooks EvalTextProgress::hooks() {
+  State* s = state_.get();
+  recon::ReconstructHooks h;
+  h.alignment_progress = [s](int iteration, double) {
+    if (iteration % 10 == 0)
+      s->bar.Update(s->done, s->current + " align " + std::to_string(iteration) + "/" +
+                                 std::to_string(s->niter));
+  };
+  h.ttt_progress = [s](int triplet, int triplets, double loss) {
+    std::ostringstream text;
+    text << s->current << " ttt " << triplet << "/" << triplets << " loss " << std::setprecision(3)
+         << loss;
+    s->bar.Update(s->done, text.str());
+  };
+  return h;
+}
+
+void EvalTextProgress::Finish() { state_->bar.Finish(state_->last); }
 
 }  // namespace test3r::eval

@@ -5,6 +5,8 @@
 // rate unless one was chosen), or prompts saved earlier loaded per scene; the Test3R consistency of
 // every scene is kept and written to <out>/<dataset>/ttt.csv.
 
+#include <memory>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -60,5 +62,25 @@ std::string SceneStatus(const SceneResult& result, DatasetKind dataset);
 
 // The Test3R consistency line (when tuned), the table and the files written under out_dir.
 std::string DescribeModelEval(const ModelEvalResult& result, const EvalOptions& options);
+
+// What `test3r eval` shows on a terminal: one progress bar with the current scene and its stage
+// (Test3R triplets, alignment iterations), and a line on `err` for each re-run, skipped or failed
+// scene. Pass progress() and hooks() to EvaluateModel, then Finish().
+class EvalTextProgress {
+ public:
+  EvalTextProgress(const std::string& label, int scenes, int align_iterations, DatasetKind dataset,
+                   std::ostream& err);
+  ~EvalTextProgress();
+  EvalTextProgress(const EvalTextProgress&) = delete;
+  EvalTextProgress& operator=(const EvalTextProgress&) = delete;
+
+  SceneProgress progress();
+  recon::ReconstructHooks hooks();
+  void Finish();
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
 
 }  // namespace test3r::eval

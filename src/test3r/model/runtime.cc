@@ -95,14 +95,19 @@ OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
 
 std::vector<std::string> ModelSource::Files() const {
   namespace fs = std::filesystem;
-  if (weights.empty()) return {random_init};
+  std::vector<std::string> files;
   const fs::path w(weights);
   std::error_code ec;
-  if (fs::is_directory(w, ec))
-    return {(w / "model.safetensors").string(), (w / "config.json").string()};
-  // A tensor file reads the config.json beside it.
-  const fs::path parent = w.parent_path().empty() ? "." : w.parent_path();
-  return {weights, (parent / "config.json").string()};
+  if (weights.empty()) {
+    files = {random_init};
+  } else if (fs::is_directory(w, ec)) {
+    files = {(w / "model.safetensors").string(), (w / "config.json").string()};
+  } else {  // a tensor file reads the config.json beside it
+    const fs::path parent = w.parent_path().empty() ? "." : w.parent_path();
+    files = {weights, (parent / "config.json").string()};
+  }
+  if (!prompts.empty()) files.push_back(prompts);
+  return files;
 }
 
 std::string ModelSource::Label() const {
@@ -130,6 +135,8 @@ Dust3r MakeModel(const ModelSource& s, const RuntimeOptions& runtime) {
   else
     Fail("no model: give the weights, or a config.json to build with random weights");
   PlaceModel(net, runtime);
+  if (!s.prompts.empty())
+    net->set_prompts(LoadPrompts(s.prompts, net->config().enc_depth, net->config().enc_embed_dim));
   return net;
 }
 

@@ -51,7 +51,8 @@ OptionTable RuntimeOptionTable(RuntimeOptions* options, bool with_dtype = true);
 struct ModelSource {
   std::string weights;
   std::string random_init;
-  uint64_t seed = 0;  // of random_init
+  uint64_t seed = 0;    // of random_init
+  std::string prompts;  // Test3R prompts tuned earlier (a prompt file), set on the model
   // Every file loading the model may read: outputs must not be one of them (CheckNotAnInput).
   std::vector<std::string> Files() const;
   // "test3r_small" for models/test3r_small (or its model.safetensors); "random-init".
@@ -59,7 +60,8 @@ struct ModelSource {
   // The weights' path, or "random-init CONFIG seed S".
   std::string Description() const;
 };
-// Checks the runtime options (threads, device, dtype), loads or builds the model and places it.
+// Checks the runtime options (threads, device, dtype), loads or builds the model, places it and
+// sets the source's prompts.
 Dust3r MakeModel(const ModelSource& source, const RuntimeOptions& runtime);
 
 // Moves the model to the device and casts the transformer to the dtype (heads stay float32).
