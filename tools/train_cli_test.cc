@@ -83,6 +83,23 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     EXPECT_FALSE(fs::exists(dir + "/bad")) << args;
   }
+  // A damaged checkpoint to resume from: the file is named, not LibTorch's zip reader.
+  for (const char* damage : {"state", "optimizer"}) {
+    const std::string copy = dir + "/damaged_" + damage;
+    fs::copy(dir + "/model", copy);
+    if (std::string(damage) == "state")
+      WriteFileAtomic(copy + "/trainer_state.json", "{\"step\": 1000000000000, \"rng\": \"1\"}");
+    else
+      fs::resize_file(copy + "/optimizer.pt", 1000);
+    r = Cli("train --data " + dir + "/data --config " + dir + "/tiny.json --out " + copy +
+            " --steps 8 --resume");
+    EXPECT_NE(r.rc, 0) << damage;
+    EXPECT_NE(r.err.find(copy + (std::string(damage) == "state" ? "/trainer_state.json: step"
+                                                                : "/optimizer.pt: not a complete")),
+              std::string::npos)
+        << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
   r = RunCli("view " + dir + "/demo");
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("/demo/index.html"), std::string::npos) << r.out;

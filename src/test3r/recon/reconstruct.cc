@@ -172,6 +172,12 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
       FailOption("scene_graph", o.scene_graph, e.what());
     }
     if (r.pairs.empty()) FailOption("scene_graph", o.scene_graph, "gives no pairs");
+    // Upstream's cyclic windows as wide as the scene pair an image with itself, which the
+    // alignment cannot use.
+    for (const align::Edge& e : r.pairs)
+      if (e.first == e.second)
+        FailOption("scene_graph", o.scene_graph, "pairs image ", e.first, " with itself on ",
+                   r.images.size(), " images (use a window smaller than the number of images)");
   }
   r.seconds.load = Since(start);
   // Everything about the inputs is checked before the network runs.

@@ -27,6 +27,7 @@ namespace {
 
 constexpr const char* kStateFile = "trainer_state.json";
 constexpr const char* kOptimizerFile = "optimizer.pt";
+constexpr int64_t kMaxSteps = 10000000;
 constexpr const char* kLossCsv = "loss.csv";
 
 std::string LossCsv(const std::vector<StepLog>& log) {
@@ -132,11 +133,25 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
         target[p.key()].copy_(p.value().to(target[p.key()].options()));
       }
     }
-    torch::load(optimizer, (dir / kOptimizerFile).string());
-    const nlohmann::json state = io::ReadJsonFile((dir / kStateFile).string());
-    result.first_step = state.at("step").get<int>();
-    std::istringstream rng_state(state.at("rng").get<std::string>());
+    const std::string optimizer_file = (dir / kOptimizerFile).string();
+    try {
+      torch::load(optimizer, optimizer_file);
+    } catch (const c10::Error&) {  // LibTorch's text names its zip reader, not the file
+      Fail(optimizer_file,
+           ": not a complete optimizer checkpoint (cut short or damaged); train "
+           "again without --resume");
+    }
+    const std::string state_file = (dir / kStateFile).string();
+    const nlohmann::json state = io::ReadJsonFile(state_file);
+    const nlohmann::json& step = state.contains("step") ? state["step"] : nlohmann::json();
+    if (!step.is_number_integer() || step.get<int64_t>() < 0 || step.get<int64_t>() > kMaxSteps)
+      Fail(state_file, ": step ", step.dump(), " is not an integer in [0, ", kMaxSteps, "]");
+    result.first_step = step.get<int>();
+    if (!state.contains("rng") || !state["rng"].is_string())
+      Fail(state_file, ": no random generator state (\"rng\")");
+    std::istringstream rng_state(state["rng"].get<std::string>());
     rng_state >> rng;
+    if (!rng_state) Fail(state_file, ": the random generator state (\"rng\") is damaged");
     log = ReadLossCsv((dir / kLossCsv).string());
     log.resize(std::min<size_t>(log.size(), result.first_step));
   }
@@ -236,7 +251,7 @@ std::string PlotLossPng(const std::vector<StepLog>& log) {
 OptionTable TrainOptionTable(TrainOptions* o) {
   return {
       OptionSpec{"out", &o->out_dir, "output directory (weights, loss.csv, loss.png)"}.Required(),
-      OptionSpec{"steps", &o->steps, "optimiser steps"}.Range(1, 10000000),
+      OptionSpec{"steps", &o->steps, "optimiser steps"}.Range(1, kMaxSteps),
       OptionSpec{"batch", &o->batch, "pairs per step"}.Range(1, 4096),
       OptionSpec{"lr", &o->lr, "peak learning rate"}.Above(0, 1),
       OptionSpec{"min-lr", &o->min_lr, "final learning rate of the cosine"}.Range(0, 1),
