@@ -9,6 +9,7 @@ import os
 import pathlib
 import struct
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -267,3 +268,20 @@ def test_an_exception_in_progress_stops_the_work(bundled_model, synth_views):
         test3r.reconstruct(bundled_model, synth_views, size=SIZE, niter=50, progress=stop)
     scene = test3r.reconstruct(bundled_model, synth_views, size=SIZE, niter=2)
     assert len(scene.loss_curve) == 2
+
+
+def test_ctrl_c_stops_the_alignment_at_the_next_iteration(synth_views):
+    """A real SIGINT (no progress callback) during a long alignment raises KeyboardInterrupt."""
+    script = f"""
+import os, signal, threading, time, test3r
+model = test3r.Model(weights={str(BUNDLED)!r}, dtype="fp32", threads=1)
+threading.Timer(2.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+start = time.perf_counter()
+try:
+    test3r.reconstruct(model, {[str(p) for p in synth_views]!r}, size={SIZE}, niter=1000000)
+except KeyboardInterrupt:
+    print(f"interrupted after {{time.perf_counter() - start:.1f}} s")
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "interrupted after" in r.stdout, r.stdout + r.stderr
+    print(r.stdout.strip())
