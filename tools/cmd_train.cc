@@ -44,7 +44,11 @@ void RunTrain(TrainArgs& a) {
   std::cout << sampler.num_scenes() << " scenes, " << sampler.num_views() << " views, "
             << sampler.width() << "x" << sampler.height() << "; "
             << model::CountParameters(*net).total() << " parameters\n";
-  model::PlaceModel(net, a.runtime);
+  // The weights stay float32 (the master copy); --dtype bf16 is the compute dtype.
+  model::RuntimeOptions master = a.runtime;
+  master.dtype = "fp32";
+  model::PlaceModel(net, master);
+  a.options.compute_dtype = model::DtypeName(a.runtime);
   const train::TrainOptions& o = a.options;
   ProgressBar bar("train", o.steps);
   double running = 0;

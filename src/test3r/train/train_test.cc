@@ -154,6 +154,41 @@ TEST(Train, TwentyStepsLowerTheLossAndResumeContinues) {
   EXPECT_THROW(Train(again, data, o, true), Error);  // nothing left to do
 }
 
+// bf16 mixed precision: the same losses as fp32 within bf16 rounding, float32 master weights
+// that keep updates far below bf16's resolution (which bf16 weights alone round away).
+TEST(Train, Bf16MixedPrecisionKeepsFloat32MasterWeights) {
+  const std::string dir = WriteTinyDataset("train_bf16", 1, 3);
+  const PairSampler data(eval::DatasetKind::kSynthetic, DataOptions(dir));
+  TrainOptions o;
+  o.steps = 3;
+  o.batch = 2;
+  o.lr = 1e-7;  // an update of ~1e-7 relative: below bf16's 2^-8 resolution
+  o.warmup_steps = 0;
+  o.save_every = 0;
+  std::vector<TrainResult> runs;
+  for (const char* dtype : {"fp32", "bf16"}) {
+    model::Dust3r net = model::RandomModel(TinyConfig(), 3);
+    const at::Tensor before = net->enc_norm->weight.detach().clone();
+    o.compute_dtype = dtype;
+    o.out_dir = testing::MakeTempDir(std::string("train_") + dtype);
+    runs.push_back(Train(net, data, o));
+    for (const auto& p : net->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat32) << dtype;
+    const double change = (net->enc_norm->weight - before).abs().max().item<double>();
+    EXPECT_GT(change, 0.0) << dtype << ": the master weights did not move";
+    EXPECT_LT(change, 1e-5) << dtype;
+    std::filesystem::remove_all(o.out_dir);
+  }
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_TRUE(std::isfinite(runs[1].log[k].loss));
+    EXPECT_NEAR(runs[1].log[k].loss, runs[0].log[k].loss, 0.05 * std::abs(runs[0].log[k].loss))
+        << "step " << k + 1;
+  }
+  o.compute_dtype = "fp16";
+  model::Dust3r net = model::RandomModel(TinyConfig(), 3);
+  EXPECT_THROW(Train(net, data, o), OptionError);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Train, SameSeedSameLosses) {
   const std::string dir = WriteTinyDataset("train_seed", 1, 3);
   const PairSampler data(eval::DatasetKind::kSynthetic, DataOptions(dir));

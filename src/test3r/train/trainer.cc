@@ -109,6 +109,14 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
                   const TrainProgress& progress) {
   CheckRangesOf(o, TrainOptionTable);
   if (o.out_dir.empty()) Fail("train: no output directory");
+  if (o.compute_dtype != "fp32" && o.compute_dtype != "bf16")
+    FailOption("dtype", o.compute_dtype,
+               "train computes in fp32 or bf16 (fp16 would need loss scaling)");
+  for (const auto& p : model->parameters())
+    if (p.scalar_type() != torch::kFloat32)
+      Fail(
+          "train: the model's weights must be float32 (the master copy); pass the compute dtype "
+          "as compute_dtype");
   std::error_code ec;
   fs::create_directories(o.out_dir, ec);
   if (ec) Fail("cannot create directory ", o.out_dir, ": ", ec.message());
@@ -159,6 +167,24 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
   if (result.first_step >= o.steps) {
     Fail(o.out_dir, ": already trained for ", result.first_step, " steps (steps ", o.steps, ")");
   }
+  // Mixed precision: `work` runs forward and backward in bf16 (heads in float32, as in
+  // inference); `model` keeps the float32 master weights the optimiser updates.
+  model::Dust3r work = model;
+  std::vector<std::pair<at::Tensor, at::Tensor>> master_and_work;
+  if (o.compute_dtype == "bf16") {
+    work = model::RandomModel(model->config());
+    model::RuntimeOptions placement;
+    placement.device = device.str();
+    placement.dtype = "bf16";
+    model::PlaceModel(work, placement);
+    auto working = work->named_parameters(true);
+    for (const auto& p : model->named_parameters(true))
+      master_and_work.emplace_back(p.value(), working[p.key()]);
+    torch::NoGradGuard no_grad;
+    for (auto& [master, copy] : master_and_work) copy.copy_(master);
+  }
+  for (auto& p : work->parameters()) p.set_requires_grad(true);
+  work->train();
 
   const auto start = std::chrono::steady_clock::now();
   for (int step = result.first_step; step < o.steps; ++step) {
@@ -167,12 +193,15 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
     }
     PairBatch batch = data.Sample(o.batch, rng);
-    const model::PairOutput out = model->forward(batch.image1.to(device), batch.image2.to(device));
+    const model::PairOutput out = work->forward(batch.image1.to(device), batch.image2.to(device));
     const PairLossTerms loss = ConfRegr3dLoss(
         out.view1.pts3d, out.view1.conf, out.view2.pts3d, out.view2.conf, batch.gt_pts1.to(device),
         batch.gt_pts2.to(device), batch.valid1.to(device), batch.valid2.to(device), o.alpha);
     optimizer.zero_grad();
+    if (!master_and_work.empty()) work->zero_grad();
     loss.total.backward();
+    for (auto& [master, copy] : master_and_work)
+      if (copy.grad().defined()) master.mutable_grad() = copy.grad().to(torch::kFloat32);
     StepLog entry;
     entry.step = step + 1;
     entry.lr = lr;
@@ -182,6 +211,10 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
            "); lower the learning rate");
     }
     optimizer.step();
+    if (!master_and_work.empty()) {
+      torch::NoGradGuard no_grad;
+      for (auto& [master, copy] : master_and_work) copy.copy_(master);
+    }
     entry.regr1 = loss.regr1;
     entry.regr2 = loss.regr2;
     entry.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

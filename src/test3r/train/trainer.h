@@ -33,6 +33,10 @@ struct TrainOptions {
   uint64_t seed = 0;            // pair sampling
   int save_every = 500;         // steps between checkpoints (and always at the end)
   bool half_precision = false;  // store model.safetensors as F16 (the final save only)
+  // fp32, or bf16: mixed precision. The model passed to Train stays float32 (the master weights,
+  // the optimiser state and the loss); a bf16 working copy runs forward and backward, and its
+  // gradients are cast back before each step.
+  std::string compute_dtype = "fp32";
   std::string out_dir;
 
   // Learning rate at a (0-based) step.
