@@ -12,7 +12,6 @@
 #include "test3r/recon/known_cameras.h"
 #include "test3r/recon/reconstruct.h"
 #include "test3r/util/error.h"
-#include "test3r/util/fs.h"
 
 namespace test3r::python {
 

@@ -47,9 +47,9 @@ void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align:
 
 // A NaN or Inf out of the network (weights or prompts that overflow) is an Error naming the pair,
 // not NaN cameras later.
-void CheckFiniteOutput(const model::HeadOutput& h, const std::string& what) {
-  CheckFinite(h.pts3d, "inference: " + what + " pts3d");
-  if (h.conf.defined()) CheckFinite(h.conf, "inference: " + what + " confidence");
+void CheckFiniteOutput(const at::Tensor& pts3d, const at::Tensor& conf, const std::string& what) {
+  CheckFinite(pts3d, "inference: " + what + " pts3d");
+  if (conf.defined()) CheckFinite(conf, "inference: " + what + " confidence");
 }
 
 bool SameShape(const at::Tensor& a, const at::Tensor& b) {
@@ -105,8 +105,8 @@ model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const 
   out.view2 = net->head(2, d.view2, e2.height, e2.width);
   Sync(device);
   t.heads = Since(start);
-  CheckFiniteOutput(out.view1, "view 1");
-  CheckFiniteOutput(out.view2, "view 2");
+  CheckFiniteOutput(out.view1.pts3d, out.view1.conf, "view 1");
+  CheckFiniteOutput(out.view2.pts3d, out.view2.conf, "view 2");
   return out;
 }
 
@@ -188,10 +188,8 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   for (size_t e = 0; e < edges.size(); ++e) {
     const std::string pair =
         "pair (" + std::to_string(edges[e].first) + ", " + std::to_string(edges[e].second) + ")";
-    CheckFinite(out.pts3d_i[e], "inference: " + pair + " pts3d of the first image");
-    CheckFinite(out.pts3d_j[e], "inference: " + pair + " pts3d of the second image");
-    CheckFinite(out.conf_i[e], "inference: " + pair + " confidence of the first image");
-    CheckFinite(out.conf_j[e], "inference: " + pair + " confidence of the second image");
+    CheckFiniteOutput(out.pts3d_i[e], out.conf_i[e], pair + " first image");
+    CheckFiniteOutput(out.pts3d_j[e], out.conf_j[e], pair + " second image");
   }
   return out;
 }

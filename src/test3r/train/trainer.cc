@@ -180,9 +180,12 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
     auto working = work->named_parameters(true);
     for (const auto& p : model->named_parameters(true))
       master_and_work.emplace_back(p.value(), working[p.key()]);
+  }
+  auto refresh_work = [&] {  // the working copy takes the master weights (cast to bf16)
     torch::NoGradGuard no_grad;
     for (auto& [master, copy] : master_and_work) copy.copy_(master);
-  }
+  };
+  refresh_work();
   for (auto& p : work->parameters()) p.set_requires_grad(true);
   work->train();
 
@@ -211,10 +214,7 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
            "); lower the learning rate");
     }
     optimizer.step();
-    if (!master_and_work.empty()) {
-      torch::NoGradGuard no_grad;
-      for (auto& [master, copy] : master_and_work) copy.copy_(master);
-    }
+    refresh_work();
     entry.regr1 = loss.regr1;
     entry.regr2 = loss.regr2;
     entry.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

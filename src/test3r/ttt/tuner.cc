@@ -101,11 +101,6 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   std::vector<Triplet> triplets = MakeTriplets(static_cast<int>(images.size()), o.triplets);
   result.num_triplets = static_cast<int>(triplets.size());
   if (o.report_consistency) result.consistency_before = MeanConsistency(model, images, triplets);
-  if (o.prompt_length == 0) {  // nothing to tune
-    result.prompts = prompts;
-    result.consistency_after = result.consistency_before;
-    return result;
-  }
 
   torch::optim::AdamW optimizer({prompts.tokens}, torch::optim::AdamWOptions(o.lr)
                                                       .betas({o.beta1, o.beta2})
@@ -140,9 +135,11 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
     result.epochs.push_back(summary);
   }
   prompts.tokens = prompts.tokens.detach();
-  if (!prompts.tokens.isfinite().all().item<bool>()) {
-    model->clear_prompts();
+  try {
     CheckFinite(prompts.tokens, "Test3R tuning diverged (try a lower learning rate): prompts");
+  } catch (const Error&) {
+    model->clear_prompts();  // not the diverged ones
+    throw;
   }
   model->set_prompts(prompts);
   result.prompts = prompts;

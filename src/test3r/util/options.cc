@@ -11,13 +11,10 @@ namespace {
 
 std::string FormatBound(double v) {
   std::ostringstream s;
-  if (std::abs(v) >= 1e15) {
+  if (std::abs(v) < 1e15 && v == std::floor(v))
+    s << static_cast<int64_t>(v);  // 1000000, not 1e+06
+  else
     s << v;
-  } else if (v == std::floor(v)) {
-    s << static_cast<int64_t>(v);
-  } else {
-    s << v;
-  }
   return s.str();
 }
 

@@ -64,7 +64,7 @@ struct OptionSpec {
   OptionSpec AnyValue() const { return With(&OptionSpec::any_value, true); }
 
   bool IsNumeric() const;
-  // The help text with the range appended: "global-alignment iterations (0 to 100000)".
+  // The help text with the range appended: "global-alignment iterations [0, 1000000]".
   std::string HelpWithRange() const;
 
  private:

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -36,7 +37,11 @@ void RemoveAbandonedStaging(const fs::path& dir) {
     const std::string name = it->path().filename().string();
     if (name.rfind(kStagingPrefix, 0) != 0) continue;
     const std::string pid_text = name.substr(std::char_traits<char>::length(kStagingPrefix));
-    if (pid_text.empty() || !std::all_of(pid_text.begin(), pid_text.end(), ::isdigit)) continue;
+    // A pid has at most 7 digits (pid_max <= 2^22); longer names are not ours and would overflow.
+    if (pid_text.empty() || pid_text.size() > 9 ||
+        !std::all_of(pid_text.begin(), pid_text.end(),
+                     [](unsigned char c) { return std::isdigit(c); }))
+      continue;
     const pid_t pid = static_cast<pid_t>(std::stol(pid_text));
     if (pid == ::getpid() || ::kill(pid, 0) == 0 || errno != ESRCH) continue;
     std::error_code ignored;
