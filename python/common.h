@@ -55,7 +55,7 @@ ttt::TuneOptions TuneKwargs(bool shallow, std::optional<double> lr, std::optiona
                             std::optional<int> accum, std::optional<int64_t> prompt_length,
                             std::optional<int> max_triplets, std::optional<uint64_t> seed,
                             const std::string& loss, const std::string& order,
-                            bool distinct_sources);
+                            bool distinct_sources, const std::string& memory);
 
 void RegisterModel(py::module_& m);
 void RegisterScene(py::module_& m);

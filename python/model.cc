@@ -94,7 +94,7 @@ ttt::TuneOptions TuneKwargs(bool shallow, std::optional<double> lr, std::optiona
                             std::optional<int> accum, std::optional<int64_t> prompt_length,
                             std::optional<int> max_triplets, std::optional<uint64_t> seed,
                             const std::string& loss, const std::string& order,
-                            bool distinct_sources) {
+                            bool distinct_sources, const std::string& memory) {
   ttt::TuneRequest r;
   Set(&r.options.lr, lr);
   Set(&r.options.epochs, epochs);
@@ -106,6 +106,7 @@ ttt::TuneOptions TuneKwargs(bool shallow, std::optional<double> lr, std::optiona
   r.shallow = shallow;
   r.loss = loss;
   r.order = order;
+  r.memory = memory;
   return r.Resolve();
 }
 
@@ -115,10 +116,11 @@ PyPrompts Tune(Model& m, const std::vector<py::object>& images, bool shallow,
                std::optional<double> lr, std::optional<int> epochs, std::optional<int> accum,
                std::optional<int64_t> prompt_length, std::optional<int> max_triplets,
                std::optional<uint64_t> seed, const std::string& loss, const std::string& order,
-               bool distinct_sources, std::optional<int> size, const py::object& progress) {
+               bool distinct_sources, const std::string& memory, std::optional<int> size,
+               const py::object& progress) {
   if (images.empty()) Fail("tune needs at least one image");
   const ttt::TuneOptions o = TuneKwargs(shallow, lr, epochs, accum, prompt_length, max_triplets,
-                                        seed, loss, order, distinct_sources);
+                                        seed, loss, order, distinct_sources, memory);
   const c10::Device device = model::ModelDevice(m.net);
   std::vector<at::Tensor> tensors;
   for (const auto& im : PrepareImages(m, images, size.value_or(0)))
@@ -210,7 +212,8 @@ void RegisterModel(py::module_& m) {
       << tune_defaults.epochs << ", accum " << tune_defaults.accum << ", prompt_length "
       << tune_defaults.prompt_length << ", max_triplets " << tune_defaults.triplets.max_triplets
       << ", seed " << tune_defaults.triplets.seed
-      << "). loss 'l1' or 'scale-invariant'.\nprogress: None, True (a counter on stderr) or a "
+      << "). loss 'l1' or 'scale-invariant'; memory 'low' (activations recomputed in backward) or\n"
+      << "'fast' (kept).\nprogress: None, True (a counter on stderr) or a "
          "callable(stage, done, total, loss). The model keeps the tuned prompts; returns them.";
   static const std::string tune_doc = doc.str();  // pybind11 keeps the pointer
   py::class_<Model>(m, "Model",
@@ -238,8 +241,8 @@ void RegisterModel(py::module_& m) {
            py::arg("epochs") = py::none(), py::arg("accum") = py::none(),
            py::arg("prompt_length") = py::none(), py::arg("max_triplets") = py::none(),
            py::arg("seed") = py::none(), py::arg("loss") = "l1", py::arg("order") = "paper",
-           py::arg("distinct_sources") = false, py::arg("size") = py::none(),
-           py::arg("progress") = py::none(), tune_doc.c_str())
+           py::arg("distinct_sources") = false, py::arg("memory") = "low",
+           py::arg("size") = py::none(), py::arg("progress") = py::none(), tune_doc.c_str())
       .def("set_prompts", &SetPrompts, py::arg("prompts"),
            "Use these prompts for every later call (checked against the encoder).")
       .def(

@@ -30,7 +30,7 @@ std::string ReconstructKeyword(const std::string& option) {
   if (option.rfind("inference.", 0) == 0) return option.substr(10);
   if (option.rfind("ttt.", 0) == 0) {
     const std::string name = option.substr(4);
-    for (const char* prefixed : {"lr", "epochs", "accum", "seed", "loss"})
+    for (const char* prefixed : {"lr", "epochs", "accum", "seed", "loss", "memory"})
       if (name == prefixed) return "ttt_" + name;
     return name;
   }
@@ -47,7 +47,7 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
                     std::optional<int> ttt_accum, std::optional<int64_t> prompt_length,
                     std::optional<int> max_triplets, std::optional<uint64_t> ttt_seed,
                     const std::string& ttt_loss, const std::string& prompt_order,
-                    const py::object& progress) try {
+                    const std::string& ttt_memory, const py::object& progress) try {
   PyScene s;
   recon::ReconstructOptions& o = s.options;
   o.size = size.value_or(0);
@@ -62,7 +62,7 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   o.mask_sky = mask_sky;
   if (ttt)
     o.ttt = TuneKwargs(shallow, ttt_lr, ttt_epochs, ttt_accum, prompt_length, max_triplets,
-                       ttt_seed, ttt_loss, prompt_order, false);
+                       ttt_seed, ttt_loss, prompt_order, false, ttt_memory);
   o.Validate();
   // A directory (like --images DIR), or a list of paths / uint8 RGB arrays.
   recon::SceneInput input;
@@ -219,7 +219,7 @@ void RegisterScene(py::module_& m) {
       py::arg("ttt_lr") = py::none(), py::arg("ttt_epochs") = py::none(),
       py::arg("ttt_accum") = py::none(), py::arg("prompt_length") = py::none(),
       py::arg("max_triplets") = py::none(), py::arg("ttt_seed") = py::none(),
-      py::arg("ttt_loss") = "l1", py::arg("prompt_order") = "paper",
+      py::arg("ttt_loss") = "l1", py::arg("prompt_order") = "paper", py::arg("ttt_memory") = "low",
       py::arg("progress") = py::none(),
       "Images (a directory, or a list of paths / HxWx3 uint8 RGB arrays) to an aligned Scene, as\n"
       "`test3r reconstruct`: optional Test3R tuning (ttt=True; the model keeps the prompts),\n"

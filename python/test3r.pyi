@@ -71,6 +71,7 @@ class Model:
         loss: str = "l1",
         order: str = "paper",
         distinct_sources: bool = False,
+        memory: str = "low",
         size: Optional[int] = None,
         progress: Union[None, bool, Progress] = None,
     ) -> Prompts: ...
@@ -134,6 +135,7 @@ def reconstruct(
     ttt_seed: Optional[int] = None,
     ttt_loss: str = "l1",
     prompt_order: str = "paper",
+    ttt_memory: str = "low",
     progress: Union[None, bool, Progress] = None,
 ) -> Scene: ...
 def metrics(

@@ -19,15 +19,16 @@ struct BenchArgs {
   bool ttt = false;
   int64_t prompt_length = 32;
   bool json = false;
+  std::string trace;
 };
 
 void RunBench(const BenchArgs& a) {
   model::Dust3r net = MakeModel(a.source, a.runtime);
   if (!a.json) std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
   const model::InputSize input = net->config().Input(a.size);
-  const perf::NetworkBenchReport r =
-      perf::RunNetworkBench(net, model::DtypeName(a.runtime),
-                            {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length});
+  const perf::NetworkBenchReport r = perf::RunNetworkBench(
+      net, model::DtypeName(a.runtime),
+      {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length, a.trace});
   std::cout << (a.json ? perf::NetworkBenchJson(r) : perf::FormatNetworkBench(r, net->config()));
 }
 
@@ -45,7 +46,8 @@ void RegisterBench(CLI::App& app) {
        {"ttt", &args->ttt, "time one Test3R step (forward + backward) against the naive schedule"},
        OptionSpec{"prompt-length", &args->prompt_length, "prompt tokens per layer for --ttt"}.Range(
            1, model::kMaxPromptLength),
-       {"json", &args->json, "print one JSON object (the timings, rates, memory, CPU)"}});
+       {"json", &args->json, "print one JSON object (the timings, rates, memory, CPU)"},
+       {"trace", &args->trace, "write a Chrome trace of one more pair (and step) to this file"}});
   cmd->callback([args] { RunBench(*args); });
 }
 

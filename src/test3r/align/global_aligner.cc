@@ -7,6 +7,7 @@
 #include <set>
 
 #include "test3r/align/aligner_impl.h"
+#include "test3r/align/alignment_loss.h"
 #include "test3r/align/geometry.h"
 #include "test3r/util/error.h"
 #include "test3r/util/memory.h"
@@ -105,6 +106,11 @@ at::Tensor GlobalAligner::Impl::Loss() const {
     const at::Tensor adapt = Adaptors().unsqueeze(1);
     pi = adapt * pi;
     pj = adapt * pj;
+  }
+  if (!adaptors_active && FusedPairwiseLossAvailable(stacked_pred_i)) {
+    PairwiseTerm term{stacked_pred_i, stacked_pred_j, weight_i,        weight_j, ei, ej,
+                      total_area_i,   total_area_j,   opt.dist == "l1"};
+    return FusedPairwiseLoss(WorldPts(), rot, trans, term);
   }
   const at::Tensor rot_t = rot.transpose(1, 2);
   const at::Tensor aligned_i = torch::matmul(pi, rot_t) + trans.unsqueeze(1);

@@ -19,30 +19,76 @@ RopeTables MakeRopeTables(const at::Tensor& positions, int64_t head_dim, double 
       1.0 / torch::pow(freq, torch::arange(0, half, 2, fopts) / static_cast<double>(half));
   const int64_t max_pos = positions.numel() ? positions.max().item<int64_t>() + 1 : 1;
   at::Tensor t = torch::arange(max_pos, fopts);
-  at::Tensor freqs = torch::outer(t, inv_freq).to(dtype);
-  freqs = torch::cat({freqs, freqs}, -1);
-  at::Tensor cos = freqs.cos(), sin = freqs.sin();  // [max_pos, half]
+  at::Tensor freqs = torch::outer(t, inv_freq).to(dtype);  // [max_pos, quarter]
+  at::Tensor cos = freqs.cos(), sin = freqs.sin();
   at::Tensor py = positions.select(-1, 0).to(torch::kLong);
   at::Tensor px = positions.select(-1, 1).to(torch::kLong);
+  const at::Tensor cos_y = F::embedding(py, cos), sin_y = F::embedding(py, sin);
+  const at::Tensor cos_x = F::embedding(px, cos), sin_x = F::embedding(px, sin);
   RopeTables r;
-  r.cos_y = F::embedding(py, cos).unsqueeze(1);
-  r.sin_y = F::embedding(py, sin).unsqueeze(1);
-  r.cos_x = F::embedding(px, cos).unsqueeze(1);
-  r.sin_x = F::embedding(px, sin).unsqueeze(1);
+  r.cos = torch::cat({cos_y, cos_y, cos_x, cos_x}, -1).unsqueeze(1);
+  r.sin = torch::cat({-sin_y, sin_y, -sin_x, sin_x}, -1).unsqueeze(1);
   return r;
 }
 
-static at::Tensor RotateHalf(const at::Tensor& x) {
-  auto parts = x.chunk(2, -1);
-  return torch::cat({-parts[1], parts[0]}, -1);
+at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope) {
+  std::vector<int64_t> quarters = tokens.sizes().vec();
+  const int64_t head_dim = quarters.back();
+  quarters.back() = 2;
+  quarters.push_back(2);
+  quarters.push_back(head_dim / 4);
+  // (a, b, c, d) -> (b, a, d, c): one copy instead of croco's chunk / negate / cat per half.
+  const at::Tensor swapped = tokens.reshape(quarters).flip(-2).reshape(tokens.sizes());
+  return tokens * rope.cos + swapped * rope.sin;
 }
 
-at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope) {
-  auto yx = tokens.chunk(2, -1);
-  at::Tensor y = yx[0] * rope.cos_y + RotateHalf(yx[0]) * rope.sin_y;
-  at::Tensor x = yx[1] * rope.cos_x + RotateHalf(yx[1]) * rope.sin_x;
-  return torch::cat({y, x}, -1);
+#if TORCH_VERSION_MAJOR < 2
+namespace {
+
+at::Tensor AttentionProbabilities(const at::Tensor& q, const at::Tensor& k, double scale) {
+  return torch::matmul(q, k.transpose(-2, -1)).mul_(scale).softmax(-1);
 }
+
+// Query rows per slice in the backward pass: the [B, heads, rows, M] slices stay small.
+constexpr int64_t kBackwardQueryRows = 256;
+
+// softmax(q k^T * scale) v whose backward recomputes the probabilities from q and k instead of
+// keeping the N x M matrix per head (the largest activation of a ViT block: 16 heads x 800^2
+// floats per image at 512x384), slice by slice of query rows.
+struct RecomputedSoftmaxAttention : torch::autograd::Function<RecomputedSoftmaxAttention> {
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& q,
+                            const at::Tensor& k, const at::Tensor& v, double scale) {
+    ctx->save_for_backward({q, k, v});
+    ctx->saved_data["scale"] = scale;
+    at::AutoGradMode no_graph(false);
+    return torch::matmul(AttentionProbabilities(q, k, scale), v);
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_out) {
+    const auto saved = ctx->get_saved_variables();
+    const at::Tensor &q = saved[0], &k = saved[1], &v = saved[2];
+    const double scale = ctx->saved_data["scale"].toDouble();
+    const at::Tensor dout = grad_out[0];
+    at::Tensor dq = torch::empty_like(q), dk = torch::zeros_like(k), dv = torch::zeros_like(v);
+    const int64_t n = q.size(-2);
+    for (int64_t r0 = 0; r0 < n; r0 += kBackwardQueryRows) {
+      const int64_t rows = std::min(kBackwardQueryRows, n - r0);
+      const at::Tensor q_r = q.narrow(-2, r0, rows), dout_r = dout.narrow(-2, r0, rows);
+      const at::Tensor p = AttentionProbabilities(q_r, k, scale);  // [B, h, rows, M]
+      dv.add_(torch::matmul(p.transpose(-2, -1), dout_r));
+      const at::Tensor ds = at::_softmax_backward_data(torch::matmul(dout_r, v.transpose(-2, -1)),
+                                                       p, -1, p.scalar_type())
+                                .mul_(scale);
+      dq.narrow(-2, r0, rows).copy_(torch::matmul(ds, k));
+      dk.add_(torch::matmul(ds.transpose(-2, -1), q_r));
+    }
+    return {dq, dk, dv, at::Tensor()};
+  }
+};
+
+}  // namespace
+#endif
 
 at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
                                      const at::Tensor& v) {
@@ -50,8 +96,10 @@ at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
 #if TORCH_VERSION_MAJOR >= 2
   return at::scaled_dot_product_attention(q, k, v, {}, 0.0, false, scale);
 #else
-  at::Tensor attn = torch::matmul(q, k.transpose(-2, -1)).mul_(scale);
-  return torch::matmul(attn.softmax(-1), v);
+  const bool graph =
+      at::GradMode::is_enabled() && (q.requires_grad() || k.requires_grad() || v.requires_grad());
+  if (graph) return RecomputedSoftmaxAttention::apply(q, k, v, scale);
+  return torch::matmul(AttentionProbabilities(q, k, scale), v);
 #endif
 }
 

@@ -12,9 +12,12 @@ namespace test3r::model {
 
 // 2-D rotary embedding tables for one set of token positions: the head dim is split in halves,
 // the first rotated by the y position, the second by x (croco's RoPE2D, frequency base `freq`).
+// Each half is rotated as pairs of quarters (a, b) -> (a cos - b sin, b cos + a sin), so with
+// the quarters of a token swapped pairwise, t' = (b, a, d, c), rope(t) = t * cos + t' * sin.
 struct RopeTables {
-  at::Tensor cos_y, sin_y, cos_x, sin_x;  // [B, 1, N, head_dim/2]
-  bool defined() const { return cos_y.defined(); }
+  at::Tensor cos;  // [B, 1, N, head_dim]: (cos_y, cos_y, cos_x, cos_x) by quarter
+  at::Tensor sin;  // [B, 1, N, head_dim]: (-sin_y, sin_y, -sin_x, sin_x)
+  bool defined() const { return cos.defined(); }
 };
 
 // positions: [B, N, 2] integer (y, x). Tables are in `dtype` on the positions' device.

@@ -68,7 +68,14 @@ Encoded Dust3rImpl::encode(const at::Tensor& images, bool keep_patch_embed) {
   }
   const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
   RopeTables rope = MakeRopeTables(out.positions, head_dim, config_.rope_freq(), x.scalar_type());
-  for (const auto& blk : *enc_blocks) x = blk->as<Block>()->forward(x, rope);
+  for (const auto& module : *enc_blocks) {
+    auto blk = std::dynamic_pointer_cast<BlockImpl>(module);
+    x = RunSegment(
+        [blk, rope](const std::vector<at::Tensor>& in) {
+          return std::vector<at::Tensor>{blk->forward(in[0], rope)};
+        },
+        {x})[0];
+  }
   out.tokens = enc_norm(x);
   return out;
 }
@@ -80,7 +87,7 @@ at::Tensor Dust3rImpl::EncodeWithPrompts(const at::Tensor& patches, const at::Te
   const bool deep = prompts_.variant == PromptVariant::kDeep;
   const bool official = prompts_.order == PromptOrder::kOfficial;
   // Replaces the prompt slots (out of place, so autograd reaches every P[i]).
-  auto with_prompt = [&](const at::Tensor& x, int64_t i) {
+  auto with_prompt = [B, Np, D](const at::Tensor& x, const at::Tensor& P, int64_t i) {
     return torch::cat({P[i].unsqueeze(0).expand({B, Np, D}), x.slice(1, Np)}, 1);
   };
   at::Tensor enc_pos =
@@ -89,9 +96,16 @@ at::Tensor Dust3rImpl::EncodeWithPrompts(const at::Tensor& patches, const at::Te
   RopeTables rope = MakeRopeTables(enc_pos, head_dim, config_.rope_freq(), patches.scalar_type());
   at::Tensor x = torch::cat({P[0].unsqueeze(0).expand({B, Np, D}), patches}, 1);
   for (int64_t i = 0; i < depth; ++i) {
-    if (deep && !official && i > 0) x = with_prompt(x, i);
-    x = enc_blocks[i]->as<Block>()->forward(x, rope);
-    if (deep && official && i > 0 && i < depth - 1) x = with_prompt(x, i);
+    auto blk = std::dynamic_pointer_cast<BlockImpl>(enc_blocks[i]);
+    // P is an input, not a capture, so that a checkpointed block passes its gradient on.
+    auto block = [=](const std::vector<at::Tensor>& in) {
+      at::Tensor y = in[0];
+      if (deep && !official && i > 0) y = with_prompt(y, in[1], i);
+      y = blk->forward(y, rope);
+      if (deep && official && i > 0 && i < depth - 1) y = with_prompt(y, in[1], i);
+      return std::vector<at::Tensor>{y};
+    };
+    x = RunSegment(block, {x, P})[0];
   }
   return enc_norm(x).slice(1, Np);
 }
@@ -110,10 +124,16 @@ Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
   at::Tensor f1 = decoder_embed(e1.tokens);
   at::Tensor f2 = decoder_embed(e2.tokens);
   for (int i = 0; i < config_.dec_depth; ++i) {
-    at::Tensor n1 = dec_blocks[i]->as<DecoderBlock>()->forward(f1, f2, rope1, rope2);
-    at::Tensor n2 = dec_blocks2[i]->as<DecoderBlock>()->forward(f2, f1, rope2, rope1);
-    f1 = n1;
-    f2 = n2;
+    auto blk1 = std::dynamic_pointer_cast<DecoderBlockImpl>(dec_blocks[i]);
+    auto blk2 = std::dynamic_pointer_cast<DecoderBlockImpl>(dec_blocks2[i]);
+    // Both decoders' blocks of one depth: each cross-attends to the other's previous tokens.
+    auto blocks = [=](const std::vector<at::Tensor>& in) {
+      return std::vector<at::Tensor>{blk1->forward(in[0], in[1], rope1, rope2),
+                                     blk2->forward(in[1], in[0], rope2, rope1)};
+    };
+    std::vector<at::Tensor> next = RunSegment(blocks, {f1, f2});
+    f1 = next[0];
+    f2 = next[1];
     out.view1.push_back(f1);
     out.view2.push_back(f2);
   }
@@ -124,14 +144,48 @@ Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
 
 HeadOutput Dust3rImpl::head(int which, const LayerTokens& tokens, int64_t H, int64_t W) {
   auto& h = which == 1 ? downstream_head1 : downstream_head2;
-  // Heads run in float32, as upstream disables autocast around them.
-  LayerTokens f32;
-  f32.reserve(tokens.size());
-  for (const auto& t : tokens) f32.push_back(t.to(torch::kFloat32));
-  at::Tensor raw = h->forward_raw(f32, H, W);
+  std::shared_ptr<HeadImpl> head_module = h;
+  auto run_head = [head_module, H, W](const std::vector<at::Tensor>& in) {
+    // Heads run in float32, as upstream disables autocast around them.
+    LayerTokens f32;
+    f32.reserve(in.size());
+    for (const auto& t : in) f32.push_back(t.to(torch::kFloat32));
+    return std::vector<at::Tensor>{head_module->forward_raw(f32, H, W)};
+  };
+  at::Tensor raw;
+  const int64_t batch = tokens.front().size(0);
+  if (checkpointing_ && at::GradMode::is_enabled() && batch > 1) {
+    // One segment per view: the head's full-resolution activations are the largest of the
+    // network, and only one view's are alive during its backward.
+    std::vector<at::Tensor> parts;
+    for (int64_t b = 0; b < batch; ++b) {
+      LayerTokens one;
+      for (const auto& t : tokens) one.push_back(t.narrow(0, b, 1));
+      parts.push_back(RunSegment(run_head, one)[0]);
+    }
+    raw = torch::cat(parts);
+  } else {
+    raw = RunSegment(run_head, tokens)[0];
+  }
   HeadOutput out = PostProcess(raw, config_);
   out.raw = raw;
   return out;
+}
+
+void Dust3rImpl::set_checkpointing(bool on) {
+  if (on) {
+    for (const auto& p : parameters(true)) {
+      if (p.requires_grad())
+        Fail("activation checkpointing needs frozen weights (it passes gradients to inputs only)");
+    }
+  }
+  checkpointing_ = on;
+}
+
+std::vector<at::Tensor> Dust3rImpl::RunSegment(const Segment& fn,
+                                               const std::vector<at::Tensor>& inputs) {
+  if (checkpointing_ && at::GradMode::is_enabled()) return Checkpointed(fn, inputs);
+  return fn(inputs);
 }
 
 Encoded Encoded::Slice(int64_t begin, int64_t end) const {

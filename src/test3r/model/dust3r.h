@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "test3r/model/blocks.h"
+#include "test3r/model/checkpoint.h"
 #include "test3r/model/config.h"
 #include "test3r/model/heads.h"
 #include "test3r/model/prompts.h"
@@ -73,6 +74,12 @@ class Dust3rImpl : public torch::nn::Module {
   void clear_prompts() { prompts_ = Prompts{}; }
   const Prompts& prompts() const { return prompts_; }
   Prompts& mutable_prompts() { return prompts_; }
+  // Activation checkpointing while autograd records (Test3R tuning): encoder blocks, decoder
+  // block pairs and heads keep only their inputs and are recomputed in backward, for about a
+  // quarter of the memory and one more forward. Gradients then reach the inputs and prompts
+  // only, so the network's weights must be frozen (an Error otherwise).
+  void set_checkpointing(bool on);
+  bool checkpointing() const { return checkpointing_; }
   // Token grid positions (y, x) for an h x w token grid, [B, h*w, 2] int64.
   static at::Tensor GridPositions(int64_t batch, int64_t h, int64_t w, const at::Device& device);
 
@@ -90,8 +97,12 @@ class Dust3rImpl : public torch::nn::Module {
   // Runs the encoder blocks with the prompt tokens in front of the patches.
   at::Tensor EncodeWithPrompts(const at::Tensor& patches, const at::Tensor& positions);
 
+  // fn(inputs), checkpointed when set_checkpointing is on and autograd records.
+  std::vector<at::Tensor> RunSegment(const Segment& fn, const std::vector<at::Tensor>& inputs);
+
   ModelConfig config_;
   Prompts prompts_;
+  bool checkpointing_ = false;
 };
 TORCH_MODULE(Dust3r);
 

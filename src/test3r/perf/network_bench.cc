@@ -1,5 +1,6 @@
 #include "test3r/perf/network_bench.h"
 
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
 #include <chrono>
@@ -14,6 +15,7 @@
 #include "test3r/ttt/tuner.h"
 #include "test3r/util/error.h"
 #include "test3r/util/format.h"
+#include "test3r/util/fs.h"
 #include "test3r/util/memory.h"
 
 namespace test3r::perf {
@@ -130,7 +132,9 @@ TttStepTimes TimeTttStep(model::Dust3r& net, int64_t H, int64_t W, int64_t promp
     s.encoder = te1 + te2, s.decoder = td1 + td2, s.heads = th, s.backward = backward(loss);
     return s;
   };
-  auto best = [&](auto&& fn) {
+  auto best = [&](auto&& fn, bool low_memory) {
+    net->set_checkpointing(low_memory);
+    ResetPeakResidentMemory();
     TttStages b;
     b.encoder = 1e30;
     for (int i = 0; i < iters; ++i) {
@@ -138,12 +142,16 @@ TttStepTimes TimeTttStep(model::Dust3r& net, int64_t H, int64_t W, int64_t promp
       const TttStages s = fn();
       if (s.total() < b.total()) b = s;
     }
+    b.peak_rss_mb = PeakResidentMemoryMb();
+    net->set_checkpointing(false);
     return b;
   };
+  net->set_checkpointing(true);
   ours();  // warm-up
   TttStepTimes t;
-  t.test3r = best(ours);
-  t.official = best(official);
+  t.test3r = best(ours, true);
+  t.test3r_fast = best(ours, false);
+  t.official = best(official, false);  // as upstream runs it
   return t;
 }
 
@@ -173,21 +181,25 @@ std::string FormatTttStep(const TttStepTimes& t) {
   out << std::left << std::setw(26) << "schedule" << std::right;
   for (const char* c : {"encoder", "decoder", "heads", "backward", "step"})
     out << std::setw(11) << c;
-  out << std::setw(11) << "steps/s\n";
+  out << std::setw(11) << "steps/s" << std::setw(12) << "peak MB\n";
   auto row = [&](const std::string& name, const TttStages& s) {
     out << std::left << std::setw(26) << name << std::right;
     for (double v : {s.encoder, s.decoder, s.heads, s.backward, s.total()})
       out << std::setw(11) << FormatSeconds(v);
-    out << std::setw(10) << std::setprecision(3) << 1.0 / s.total() << "\n";
+    out << std::setw(11) << std::setprecision(3) << 1.0 / s.total() << std::setw(11) << std::fixed
+        << std::setprecision(0) << s.peak_rss_mb << std::defaultfloat << "\n";
   };
-  row("test3r (ref once, head 1)", t.test3r);
+  row("test3r (--ttt-memory low)", t.test3r);
+  row("test3r (--ttt-memory fast)", t.test3r_fast);
   row("naive (official code)", t.official);
-  out << "speed-up: " << std::setprecision(2) << t.official.total() / t.test3r.total() << "x\n";
+  out << "speed-up over naive: " << std::setprecision(2) << t.official.total() / t.test3r.total()
+      << "x (low memory), " << t.official.total() / t.test3r_fast.total() << "x (fast)\n";
   return out.str();
 }
 
 NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
                                    const NetworkBenchOptions& options) {
+  if (!options.trace_path.empty()) CheckOutputFile(options.trace_path, "--trace");
   NetworkBenchReport r;
   r.options = options;
   r.dtype = dtype;
@@ -200,10 +212,14 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
   ResetPeakResidentMemory();
   r.pair = TimePair(net, options.height, options.width, options.iters);
   r.pair_peak_rss_mb = PeakResidentMemoryMb();
-  if (options.ttt) {
-    ResetPeakResidentMemory();
+  if (options.ttt)
     r.ttt = TimeTttStep(net, options.height, options.width, options.prompt_length, options.iters);
-    r.ttt_peak_rss_mb = PeakResidentMemoryMb();
+  if (!options.trace_path.empty()) {
+    WriteFileAtomic(options.trace_path, [&](const std::string& tmp) {
+      torch::autograd::profiler::RecordProfile profile(tmp);  // written when it goes out of scope
+      TimePair(net, options.height, options.width, 1);
+      if (options.ttt) TimeTttStep(net, options.height, options.width, options.prompt_length, 1);
+    });
   }
   return r;
 }
@@ -228,7 +244,10 @@ std::string NetworkBenchJson(const NetworkBenchReport& r) {
     j["ttt_step_seconds"] = r.ttt->test3r.total();
     j["naive_ttt_step_seconds"] = r.ttt->official.total();
     j["ttt_prompt_length"] = r.options.prompt_length;
-    j["ttt_peak_rss_mb"] = r.ttt_peak_rss_mb;
+    j["ttt_peak_rss_mb"] = r.ttt->test3r.peak_rss_mb;
+    j["ttt_fast_step_seconds"] = r.ttt->test3r_fast.total();
+    j["ttt_fast_peak_rss_mb"] = r.ttt->test3r_fast.peak_rss_mb;
+    j["naive_ttt_peak_rss_mb"] = r.ttt->official.peak_rss_mb;
   }
   return j.dump(2) + "\n";
 }
@@ -247,9 +266,7 @@ std::string FormatNetworkBench(const NetworkBenchReport& r, const model::ModelCo
     << FormatPairStages(r.pair, config, o.height, o.width,
                         r.dtype == "fp32" ? r.matmul_gflops_fp32 : r.matmul_gflops_bf16);
   if (r.ttt) {
-    s << "\nTest3R step (deep prompts, Np = " << o.prompt_length << "), peak memory " << std::fixed
-      << std::setprecision(0) << r.ttt_peak_rss_mb << " MB\n"
-      << std::defaultfloat << FormatTttStep(*r.ttt);
+    s << "\nTest3R step (deep prompts, Np = " << o.prompt_length << ")\n" << FormatTttStep(*r.ttt);
   }
   return s.str();
 }

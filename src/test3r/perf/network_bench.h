@@ -29,16 +29,22 @@ double MeasureMatmulGflops(const c10::Device& device, at::ScalarType dtype);
 
 struct TttStages {
   double encoder = 0, decoder = 0, heads = 0, backward = 0;
+  double peak_rss_mb = 0;  // of this schedule's runs alone
   double total() const { return encoder + decoder + heads + backward; }
 };
 
 struct TttStepTimes {
-  TttStages test3r;    // ref encoded once, both pairs decoded as one batch, head 1 only
-  TttStages official;  // model(ref, src1) and model(ref, src2): ref encoded twice, both heads
+  // Ref encoded once, both pairs decoded as one batch, head 1 only; activations recomputed in
+  // backward (the default, --ttt-memory low).
+  TttStages test3r;
+  TttStages test3r_fast;  // the same with every activation kept (--ttt-memory fast)
+  TttStages official;     // model(ref, src1) and model(ref, src2): ref encoded twice, both heads
 };
 
 // One Test3R step (forward + backward to deep prompts of `prompt_length` tokens) on random
-// H x W images. The network's weights are frozen; its prompts are replaced.
+// H x W images, in the three schedules, each with its own peak memory (measured in that order,
+// so a larger earlier peak does not hide a smaller later one). The network's weights are frozen;
+// its prompts are replaced.
 TttStepTimes TimeTttStep(model::Dust3r& net, int64_t height, int64_t width, int64_t prompt_length,
                          int iters);
 
@@ -55,6 +61,9 @@ struct NetworkBenchOptions {
   int iters = 3;
   bool ttt = false;
   int64_t prompt_length = 32;
+  // When set: after the timings, one more pair (and Test3R step) under LibTorch's profiler,
+  // written there as a Chrome trace (chrome://tracing, Perfetto).
+  std::string trace_path;
 };
 struct NetworkBenchReport {
   NetworkBenchOptions options;
@@ -64,7 +73,6 @@ struct NetworkBenchReport {
   PairStages pair;
   double pair_peak_rss_mb = 0;
   std::optional<TttStepTimes> ttt;
-  double ttt_peak_rss_mb = 0;
   double matmul_gflops_fp32 = 0, matmul_gflops_bf16 = 0;
   CpuInfo cpu;
 };
@@ -72,7 +80,8 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
                                    const NetworkBenchOptions& options);
 // The `bench --json` contract: pair_seconds, ttt_step_seconds and naive_ttt_step_seconds (with
 // ttt), dtype, matmul_gflops_fp32, matmul_gflops_bf16, pair_peak_rss_mb, ttt_peak_rss_mb (with
-// ttt), cpu {model, flags, native_bf16}, and the per-stage seconds.
+// ttt), cpu {model, flags, native_bf16}, and the per-stage seconds; with ttt also
+// ttt_fast_step_seconds, ttt_fast_peak_rss_mb and naive_ttt_peak_rss_mb.
 std::string NetworkBenchJson(const NetworkBenchReport& report);
 // The text `test3r bench` prints: CPU and both matrix rates, then the stage tables.
 std::string FormatNetworkBench(const NetworkBenchReport& report, const model::ModelConfig& config);

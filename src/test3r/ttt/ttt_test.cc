@@ -53,10 +53,11 @@ class PromptParity : public ::testing::Test {
     ExpectParity(out.view2.conf, f.at(prefix + ".conf_2"), prefix + ".conf_2");
   }
   // Loss, gradient, one AdamW step (lr 1e-3) and the 4-step loss sequence of the TTT fixture.
-  void CheckTtt(const io::TensorFile& f, PromptOrder order) {
+  void CheckTtt(const io::TensorFile& f, PromptOrder order, bool low_memory) {
     model::Prompts p = Make(f.at("P_deep"), PromptVariant::kDeep, order);
     p.tokens.set_requires_grad(true);
     model_->set_prompts(p);
+    model_->set_checkpointing(low_memory);
     torch::optim::AdamW opt(
         {p.tokens}, torch::optim::AdamWOptions(1e-3).betas({0.9, 0.95}).weight_decay(0).eps(1e-8));
     const at::Tensor ref_losses = f.at("ttt.losses");
@@ -116,14 +117,28 @@ TEST_F(PromptParity, OfficialOrderOutputs) {
 TEST_F(PromptParity, TestTimeTrainingStep) {
   TEST3R_REQUIRE_FIXTURES();
   CheckTtt(io::LoadSafetensors(testing::FixturesDir() + "/prompts_small/prompts.safetensors"),
-           PromptOrder::kPaper);
+           PromptOrder::kPaper, /*low_memory=*/false);
 }
 
 TEST_F(PromptParity, TestTimeTrainingStepOfficialOrder) {
   TEST3R_REQUIRE_FIXTURES();
   CheckTtt(io::LoadSafetensors(testing::FixturesDir() +
                                "/prompts_small/prompts_test3r_order.safetensors"),
-           PromptOrder::kOfficial);
+           PromptOrder::kOfficial, /*low_memory=*/false);
+}
+
+// Tune's default: activations recomputed in backward, the same parity against upstream.
+TEST_F(PromptParity, TestTimeTrainingStepWithCheckpointing) {
+  TEST3R_REQUIRE_FIXTURES();
+  CheckTtt(io::LoadSafetensors(testing::FixturesDir() + "/prompts_small/prompts.safetensors"),
+           PromptOrder::kPaper, /*low_memory=*/true);
+}
+
+TEST_F(PromptParity, TestTimeTrainingStepOfficialOrderWithCheckpointing) {
+  TEST3R_REQUIRE_FIXTURES();
+  CheckTtt(io::LoadSafetensors(testing::FixturesDir() +
+                               "/prompts_small/prompts_test3r_order.safetensors"),
+           PromptOrder::kOfficial, /*low_memory=*/true);
 }
 
 TEST_F(PromptParity, WeightsGetNoGradient) {

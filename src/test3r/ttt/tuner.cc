@@ -96,6 +96,11 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
       model::ZeroPrompts(c.enc_depth, c.enc_embed_dim, o.prompt_length, o.variant, o.order);
   prompts.tokens = prompts.tokens.to(device).set_requires_grad(true);
   model->set_prompts(prompts);
+  model->set_checkpointing(o.low_memory);
+  struct CheckpointingOff {  // also when tuning throws
+    model::Dust3r& m;
+    ~CheckpointingOff() { m->set_checkpointing(false); }
+  } checkpointing_off{model};
 
   TuneResult result;
   std::vector<Triplet> triplets = MakeTriplets(static_cast<int>(images.size()), o.triplets);
@@ -161,6 +166,8 @@ TuneOptions TuneRequest::Resolve() const {
   o.variant = shallow ? model::PromptVariant::kShallow : model::PromptVariant::kDeep;
   o.order = model::ParsePromptOrder(order);
   o.loss = ParseConsistencyLoss(loss);
+  if (memory != "low" && memory != "fast") FailOption("ttt.memory", memory, "expected low or fast");
+  o.low_memory = memory == "low";
   return o;
 }
 
@@ -187,6 +194,10 @@ OptionTable TuneOptionTable(TuneRequest* r) {
        "l1 (the paper's, on raw pointmaps) or scale-invariant (each pointmap over its mean "
        "distance first, so shrinking both does not pay)",
        "ttt.loss"},
+      {"ttt-memory", &r->memory,
+       "low (recompute activations in backward: about a quarter of the memory, one more forward "
+       "per step) or fast (keep them)",
+       "ttt.memory"},
       OptionSpec{"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
                  "ttt.max_triplets"}
           .Range(1, 1000000),

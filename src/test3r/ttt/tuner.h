@@ -38,6 +38,10 @@ struct TuneOptions {
   double beta1 = 0.9, beta2 = 0.95, weight_decay = 0.0, eps = 1e-8;
   TripletOptions triplets;
   ConsistencyLoss loss = ConsistencyLoss::kL1;  // the paper's
+  // Activation checkpointing during tuning (Dust3r::set_checkpointing): at 512x384 the step's
+  // peak memory falls from several times an inference pair's to about 1.3x, for one more
+  // forward per step. Same gradients to rounding.
+  bool low_memory = true;
   // Mean raw L1 |X1 - X2| over the triplet set before and after tuning (whatever the loss).
   bool report_consistency = true;
 
@@ -51,7 +55,8 @@ struct TuneRequest {
   bool shallow = false;
   std::string order = "paper";
   std::string loss = "l1";
-  TuneOptions Resolve() const;  // Error naming a bad order or loss
+  std::string memory = "low";   // low | fast
+  TuneOptions Resolve() const;  // Error naming a bad order, loss or memory mode
 };
 // lr, epochs, accum and seed are prefixable: a front end that also has the alignment's lr puts a
 // prefix before them (the CLI's ttt-); OptionError keys are ttt.<name>.
