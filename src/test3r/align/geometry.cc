@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "test3r/util/error.h"
@@ -88,27 +89,99 @@ at::Tensor Similarity::Matrix(bool with_scale) const {
   return trf;
 }
 
+namespace {
+
+// The weighted first and second moments Umeyama needs, in double.
+struct Moments {
+  double xmean[3] = {0, 0, 0}, ymean[3] = {0, 0, 0};
+  double cov[9] = {0};  // sum_k w_k (y_k - ymean)(x_k - xmean)^T, weights summing to 1
+  double sig2x = 0;     // sum_k w_k |x_k - xmean|^2
+};
+
+// One pass over float32 CPU points (no float64 copies), by the identities
+// E[(y - Ey)(x - Ex)^T] = E[y x^T] - Ey Ex^T and E|x - Ex|^2 = E|x|^2 - |Ex|^2; the sums are in
+// double, so the cancellation costs a few of its 16 digits.
+Moments MomentsOnePass(const float* x, const float* y, const float* w, int64_t n) {
+  double sw = 0, sx[3] = {0, 0, 0}, sy[3] = {0, 0, 0}, syx[9] = {0}, sxx = 0;
+  for (int64_t k = 0; k < n; ++k) {
+    const double wk = w ? w[k] : 1.0;
+    const double x0 = x[3 * k], x1 = x[3 * k + 1], x2 = x[3 * k + 2];
+    const double y0 = y[3 * k], y1 = y[3 * k + 1], y2 = y[3 * k + 2];
+    sw += wk;
+    sx[0] += wk * x0, sx[1] += wk * x1, sx[2] += wk * x2;
+    sy[0] += wk * y0, sy[1] += wk * y1, sy[2] += wk * y2;
+    const double wy[3] = {wk * y0, wk * y1, wk * y2};
+    for (int a = 0; a < 3; ++a) {
+      syx[3 * a] += wy[a] * x0;
+      syx[3 * a + 1] += wy[a] * x1;
+      syx[3 * a + 2] += wy[a] * x2;
+    }
+    sxx += wk * (x0 * x0 + x1 * x1 + x2 * x2);
+  }
+  Moments m;
+  for (int a = 0; a < 3; ++a) {
+    m.xmean[a] = sx[a] / sw;
+    m.ymean[a] = sy[a] / sw;
+  }
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) m.cov[3 * a + b] = syx[3 * a + b] / sw - m.ymean[a] * m.xmean[b];
+  m.sig2x =
+      sxx / sw - (m.xmean[0] * m.xmean[0] + m.xmean[1] * m.xmean[1] + m.xmean[2] * m.xmean[2]);
+  return m;
+}
+
+// The same moments with tensor ops (other devices and dtypes), centring first.
+Moments MomentsWithTensors(const at::Tensor& x_in, const at::Tensor& y_in, const at::Tensor& w_in) {
+  const at::Tensor x = x_in.to(torch::kFloat64);
+  const at::Tensor y = y_in.to(x.device(), torch::kFloat64);
+  at::Tensor w = w_in.defined()
+                     ? w_in.to(x.device(), torch::kFloat64)
+                     : torch::full({x.size(0)}, 1.0 / static_cast<double>(x.size(0)), x.options());
+  w = w / w.sum();
+  const at::Tensor wc = w.unsqueeze(1);
+  const at::Tensor xmean = (wc * x).sum(0), ymean = (wc * y).sum(0);
+  const at::Tensor xhat = x - xmean, yhat = y - ymean;
+  const at::Tensor cov = (yhat * wc).t().mm(xhat).cpu().contiguous();
+  Moments m;
+  const at::Tensor xm = xmean.cpu(), ym = ymean.cpu();
+  for (int a = 0; a < 3; ++a) {
+    m.xmean[a] = xm[a].item<double>();
+    m.ymean[a] = ym[a].item<double>();
+  }
+  std::copy(cov.data_ptr<double>(), cov.data_ptr<double>() + 9, m.cov);
+  m.sig2x = (w * xhat.square().sum(1)).sum().item<double>();
+  return m;
+}
+
+}  // namespace
+
 Similarity RigidPointsRegistration(const at::Tensor& x_in, const at::Tensor& y_in,
                                    const at::Tensor& weights_in, bool compute_scaling) {
-  const at::Tensor x = x_in.detach().reshape({-1, 3}).to(torch::kFloat64);
-  const at::Tensor y = y_in.detach().reshape({-1, 3}).to(x.device(), torch::kFloat64);
+  const at::Tensor x = x_in.detach().reshape({-1, 3});
+  const at::Tensor y = y_in.detach().reshape({-1, 3});
   if (x.size(0) != y.size(0) || x.size(0) == 0)
     Fail("rigid registration: ", x.size(0), " source vs ", y.size(0), " target points");
   at::Tensor w;
   if (weights_in.defined()) {
-    w = weights_in.detach().reshape({-1}).to(x.device(), torch::kFloat64);
+    w = weights_in.detach().reshape({-1});
     if (w.size(0) != x.size(0)) Fail("rigid registration: ", w.size(0), " weights for ", x.size(0));
-    w = w / w.sum();
-  } else {
-    w = torch::full({x.size(0)}, 1.0 / static_cast<double>(x.size(0)), x.options());
   }
-  const at::Tensor wc = w.unsqueeze(1);
-  const at::Tensor xmean = (wc * x).sum(0);
-  const at::Tensor ymean = (wc * y).sum(0);
-  const at::Tensor xhat = x - xmean;
-  const at::Tensor yhat = y - ymean;
-  const at::Tensor m = (yhat * wc).t().mm(xhat).cpu();  // sum_k w_k y_k x_k^T
-  const at::Tensor sig2x = (w * xhat.square().sum(1)).sum().cpu();
+  auto cpu_float = [](const at::Tensor& t) {
+    return !t.defined() || (t.device().is_cpu() && t.scalar_type() == at::kFloat);
+  };
+  Moments mo;
+  if (cpu_float(x) && cpu_float(y) && cpu_float(w)) {
+    const at::Tensor xc = x.contiguous(), yc = y.contiguous();
+    const at::Tensor wc = w.defined() ? w.contiguous() : at::Tensor();
+    mo = MomentsOnePass(xc.data_ptr<float>(), yc.data_ptr<float>(),
+                        wc.defined() ? wc.data_ptr<float>() : nullptr, xc.size(0));
+  } else {
+    mo = MomentsWithTensors(x, y, w);
+  }
+  const auto f64 = torch::TensorOptions().dtype(torch::kFloat64);
+  const at::Tensor m = torch::from_blob(mo.cov, {3, 3}, f64).clone();  // sum_k w_k y_k x_k^T
+  const at::Tensor xmean = torch::from_blob(mo.xmean, {3}, f64).clone();
+  const at::Tensor ymean = torch::from_blob(mo.ymean, {3}, f64).clone();
 
   auto [u, s, v] = torch::svd(m);  // m = u diag(s) v^T
   const double det = torch::det(u.mm(v.t())).item<double>();
@@ -116,8 +189,8 @@ Similarity RigidPointsRegistration(const at::Tensor& x_in, const at::Tensor& y_i
   if (det < 0) d[2] = -1;
   Similarity out;
   out.rotation = u.mm(torch::diag(d)).mm(v.t());
-  out.scale = compute_scaling ? ((s * d).sum() / sig2x).item<double>() : 1.0;
-  out.translation = ymean.cpu() - out.scale * out.rotation.mv(xmean.cpu());
+  out.scale = compute_scaling ? (s * d).sum().item<double>() / mo.sig2x : 1.0;
+  out.translation = ymean - out.scale * out.rotation.mv(xmean);
   return out;
 }
 
