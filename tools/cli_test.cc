@@ -129,7 +129,8 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
   const nlohmann::json j = nlohmann::json::parse(r.out);
   for (const char* key :
        {"pair_seconds", "ttt_step_seconds", "naive_ttt_step_seconds", "matmul_gflops_fp32",
-        "matmul_gflops_bf16", "pair_peak_rss_mb", "ttt_peak_rss_mb"}) {
+        "matmul_gflops_bf16", "pair_peak_rss_mb", "ttt_peak_rss_mb", "ttt_fast_step_seconds",
+        "ttt_fast_peak_rss_mb", "naive_ttt_peak_rss_mb"}) {
     ASSERT_TRUE(j.contains(key)) << key;
     EXPECT_GT(j.at(key).get<double>(), 0) << key;
   }

@@ -212,6 +212,18 @@ def test_tune_prompts_save_load_and_match_cli(random_model, samples, tmp_path):
     assert random_model.prompts is None
 
 
+def test_tune_memory_modes_give_the_same_prompts(random_model, samples):
+    tuned = {}
+    try:
+        for memory in ("low", "fast"):
+            tuned[memory] = random_model.tune(samples, epochs=1, prompt_length=2, size=SIZE,
+                                              lr=1e-3, max_triplets=2, memory=memory)
+    finally:
+        random_model.clear_prompts()
+    assert np.allclose(tuned["low"].tokens, tuned["fast"].tokens, rtol=1e-4, atol=1e-6)
+    assert np.allclose(tuned["low"].losses, tuned["fast"].losses, rtol=1e-5)
+
+
 def test_errors(random_model, samples, tmp_path):
     with pytest.raises(FileNotFoundError, match="missing.png"):
         random_model.infer(tmp_path / "missing.png", samples[0])
@@ -221,6 +233,10 @@ def test_errors(random_model, samples, tmp_path):
         random_model.tune(samples, lr=-1, size=SIZE)
     with pytest.raises(ValueError, match=r"^ttt_epochs 0: must be in \[1, 10000\]"):
         test3r.reconstruct(random_model, samples, ttt=True, ttt_epochs=0)
+    with pytest.raises(test3r.Error, match="memory bogus: expected low or fast"):
+        random_model.tune(samples, memory="bogus", size=SIZE)
+    with pytest.raises(ValueError, match=r"^ttt_memory bogus: expected low or fast"):
+        test3r.reconstruct(random_model, samples, ttt=True, ttt_memory="bogus")
     with pytest.raises(ValueError, match="uint8"):
         random_model.infer(np.zeros((8, 8, 3), np.float32), samples[0])
     with pytest.raises(ValueError, match="Nx3"):
