@@ -212,12 +212,15 @@ def test_tune_prompts_save_load_and_match_cli(random_model, samples, tmp_path):
     assert random_model.prompts is None
 
 
-def test_tune_memory_modes_give_the_same_prompts(random_model, samples):
+def test_tune_memory_modes_give_the_same_prompts(random_model, synth_views):
+    # Distinct sources: with src1 == src2 the two pointmaps agree up to rounding and the L1
+    # gradient is rounding noise, which differs between any two schedules.
     tuned = {}
     try:
         for memory in ("low", "fast"):
-            tuned[memory] = random_model.tune(samples, epochs=1, prompt_length=2, size=SIZE,
-                                              lr=1e-3, max_triplets=2, memory=memory)
+            tuned[memory] = random_model.tune(synth_views, epochs=1, prompt_length=2, size=SIZE,
+                                              lr=1e-3, max_triplets=4, distinct_sources=True,
+                                              memory=memory)
     finally:
         random_model.clear_prompts()
     assert np.allclose(tuned["low"].tokens, tuned["fast"].tokens, rtol=1e-4, atol=1e-6)

@@ -259,3 +259,44 @@ TEST(TestTimeTraining, LowersTheConsistencyLossOnTheSampleScenes) {
 
 }  // namespace
 }  // namespace test3r::ttt
+
+namespace test3r::ttt {
+namespace {
+
+// Tune's low-memory default gives the gradients of the full graph for a whole triplet (one
+// encoder batch of three, both pairs in one decoder batch), for a linear and a DPT head.
+TEST(TestTimeTraining, CheckpointedTripletGradientsMatchTheFullGraph) {
+  for (const char* head : {"linear", "dpt"}) {
+    model::ModelConfig c = model::ModelConfig::FromJson({{"enc_embed_dim", 32},
+                                                         {"enc_depth", 3},
+                                                         {"enc_num_heads", 2},
+                                                         {"dec_embed_dim", 16},
+                                                         {"dec_depth", 4},
+                                                         {"dec_num_heads", 2},
+                                                         {"head_type", head},
+                                                         {"pos_embed", "RoPE100"}},
+                                                        "test");
+    model::Dust3r net = model::RandomModel(c, 5);
+    FreezeWeights(net);
+    model::Prompts p = model::ZeroPrompts(3, 32, 2, PromptVariant::kDeep);
+    p.tokens = (torch::randn(p.tokens.sizes()) * 0.1).set_requires_grad(true);
+    net->set_prompts(p);
+    torch::manual_seed(2);
+    const at::Tensor ref = torch::rand({1, 3, 32, 48}), s1 = torch::rand({1, 3, 32, 48}),
+                     s2 = torch::rand({1, 3, 32, 48});
+    auto gradient = [&](bool low_memory) {
+      net->set_checkpointing(low_memory);
+      p.tokens.mutable_grad() = at::Tensor();
+      TripletLoss(net, ref, s1, s2).backward();
+      net->set_checkpointing(false);
+      return p.tokens.grad().clone();
+    };
+    const at::Tensor full = gradient(false), low = gradient(true);
+    const double scale = full.abs().max().item<double>();
+    ASSERT_GT(scale, 0.0) << head;
+    EXPECT_LE((low - full).abs().max().item<double>(), 1e-5 * scale) << head;
+  }
+}
+
+}  // namespace
+}  // namespace test3r::ttt
