@@ -143,18 +143,17 @@ Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
 }
 
 HeadOutput Dust3rImpl::head(int which, const LayerTokens& tokens, int64_t H, int64_t W) {
-  auto& h = which == 1 ? downstream_head1 : downstream_head2;
-  std::shared_ptr<HeadImpl> head_module = h;
-  auto run_head = [head_module, H, W](const std::vector<at::Tensor>& in) {
+  std::shared_ptr<HeadImpl> h = which == 1 ? downstream_head1 : downstream_head2;
+  auto run_head = [h, H, W](const std::vector<at::Tensor>& in) {
     // Heads run in float32, as upstream disables autocast around them.
     LayerTokens f32;
     f32.reserve(in.size());
     for (const auto& t : in) f32.push_back(t.to(torch::kFloat32));
-    return std::vector<at::Tensor>{head_module->forward_raw(f32, H, W)};
+    return std::vector<at::Tensor>{h->forward_raw(f32, H, W)};
   };
   at::Tensor raw;
   const int64_t batch = tokens.front().size(0);
-  if (checkpointing_ && at::GradMode::is_enabled() && batch > 1) {
+  if (Recomputing() && batch > 1) {
     // One segment per view: the head's full-resolution activations are the largest of the
     // network, and only one view's are alive during its backward.
     std::vector<at::Tensor> parts;
@@ -182,9 +181,11 @@ void Dust3rImpl::set_checkpointing(bool on) {
   checkpointing_ = on;
 }
 
+bool Dust3rImpl::Recomputing() const { return checkpointing_ && at::GradMode::is_enabled(); }
+
 std::vector<at::Tensor> Dust3rImpl::RunSegment(const Segment& fn,
                                                const std::vector<at::Tensor>& inputs) {
-  if (checkpointing_ && at::GradMode::is_enabled()) return Checkpointed(fn, inputs);
+  if (Recomputing()) return Checkpointed(fn, inputs);
   return fn(inputs);
 }
 

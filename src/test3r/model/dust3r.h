@@ -97,7 +97,9 @@ class Dust3rImpl : public torch::nn::Module {
   // Runs the encoder blocks with the prompt tokens in front of the patches.
   at::Tensor EncodeWithPrompts(const at::Tensor& patches, const at::Tensor& positions);
 
-  // fn(inputs), checkpointed when set_checkpointing is on and autograd records.
+  // Whether segments are checkpointed now: set_checkpointing is on and autograd records.
+  bool Recomputing() const;
+  // fn(inputs), checkpointed when Recomputing().
   std::vector<at::Tensor> RunSegment(const Segment& fn, const std::vector<at::Tensor>& inputs);
 
   ModelConfig config_;

@@ -40,6 +40,18 @@ double BestSeconds(int iters, const c10::Device& device, F&& fn) {
   return best;
 }
 
+// One Test3R step as Tune runs it by default (checkpointed), on the prompts the timings left.
+void RunOneTttStep(model::Dust3r& net, int64_t H, int64_t W) {
+  const c10::Device device = model::ModelDevice(net);
+  auto opts = torch::TensorOptions().device(device);
+  net->set_checkpointing(true);
+  ttt::TripletLoss(net, torch::rand({1, 3, H, W}, opts), torch::rand({1, 3, H, W}, opts),
+                   torch::rand({1, 3, H, W}, opts))
+      .backward();
+  net->set_checkpointing(false);
+  Sync(device);
+}
+
 void CheckIters(int iters) {
   if (iters < 1) FailOption("iters", iters, "must be >= 1");
 }
@@ -218,7 +230,7 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
     WriteFileAtomic(options.trace_path, [&](const std::string& tmp) {
       torch::autograd::profiler::RecordProfile profile(tmp);  // written when it goes out of scope
       TimePair(net, options.height, options.width, 1);
-      if (options.ttt) TimeTttStep(net, options.height, options.width, options.prompt_length, 1);
+      if (options.ttt) RunOneTttStep(net, options.height, options.width);
     });
   }
   return r;
