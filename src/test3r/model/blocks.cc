@@ -4,11 +4,36 @@
 
 #include <cmath>
 
+#include "test3r/util/cpu.h"
+
 namespace test3r::model {
 
 namespace F = torch::nn::functional;
 
 constexpr double kLayerNormEps = 1e-6;  // CroCo's partial(nn.LayerNorm, eps=1e-6)
+
+bool Bf16ProductsInFloat(const at::Tensor& t) {
+  // LibTorch 1.13 hands CPU bf16 products to oneDNN only with AVX-512 (BW, VL and DQ).
+  return t.scalar_type() == at::kBFloat16 && t.is_cpu() && !HostCpu().avx512f;
+}
+
+at::Tensor Matmul(const at::Tensor& a, const at::Tensor& b) {
+  if (!Bf16ProductsInFloat(a)) return torch::matmul(a, b);
+  return torch::matmul(a.to(at::kFloat), b.to(at::kFloat)).to(a.scalar_type());
+}
+
+namespace {
+
+// A matrix product in the layer's weight dtype (bf16 under mixed precision, where the caller's
+// residual stream stays float32, as in PyTorch's autocast).
+at::Tensor Project(torch::nn::Linear& layer, const at::Tensor& x) {
+  const at::Tensor& w = layer->weight;
+  if (!Bf16ProductsInFloat(w)) return layer(x.to(w.scalar_type()));
+  const at::Tensor b = layer->bias.defined() ? layer->bias.to(at::kFloat) : at::Tensor();
+  return F::linear(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b).to(w.scalar_type());
+}
+
+}  // namespace
 
 RopeTables MakeRopeTables(const at::Tensor& positions, int64_t head_dim, double freq,
                           at::ScalarType dtype) {
@@ -45,8 +70,9 @@ at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope) {
 #if TORCH_VERSION_MAJOR < 2
 namespace {
 
+// In float32 whatever the dtype of q and k: a bf16 softmax over 800 keys loses the small weights.
 at::Tensor AttentionProbabilities(const at::Tensor& q, const at::Tensor& k, double scale) {
-  return torch::matmul(q, k.transpose(-2, -1)).mul_(scale).softmax(-1);
+  return Matmul(q, k.transpose(-2, -1)).to(at::kFloat).mul_(scale).softmax(-1);
 }
 
 // Query rows per slice in the backward pass: the [B, heads, rows, M] slices stay small.
@@ -61,7 +87,7 @@ struct RecomputedSoftmaxAttention : torch::autograd::Function<RecomputedSoftmaxA
     ctx->save_for_backward({q, k, v});
     ctx->saved_data["scale"] = scale;
     at::AutoGradMode no_graph(false);
-    return torch::matmul(AttentionProbabilities(q, k, scale), v);
+    return Matmul(AttentionProbabilities(q, k, scale).to(v.scalar_type()), v);
   }
 
   static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
@@ -75,13 +101,13 @@ struct RecomputedSoftmaxAttention : torch::autograd::Function<RecomputedSoftmaxA
     for (int64_t r0 = 0; r0 < n; r0 += kBackwardQueryRows) {
       const int64_t rows = std::min(kBackwardQueryRows, n - r0);
       const at::Tensor q_r = q.narrow(-2, r0, rows), dout_r = dout.narrow(-2, r0, rows);
-      const at::Tensor p = AttentionProbabilities(q_r, k, scale);  // [B, h, rows, M]
-      dv.add_(torch::matmul(p.transpose(-2, -1), dout_r));
-      const at::Tensor ds = at::_softmax_backward_data(torch::matmul(dout_r, v.transpose(-2, -1)),
-                                                       p, -1, p.scalar_type())
-                                .mul_(scale);
-      dq.narrow(-2, r0, rows).copy_(torch::matmul(ds, k));
-      dk.add_(torch::matmul(ds.transpose(-2, -1), q_r));
+      const at::Tensor p = AttentionProbabilities(q_r, k, scale);  // [B, h, rows, M], float32
+      dv.add_(Matmul(p.to(v.scalar_type()).transpose(-2, -1), dout_r));
+      const at::Tensor dp = Matmul(dout_r, v.transpose(-2, -1)).to(at::kFloat);
+      const at::Tensor ds =
+          at::_softmax_backward_data(dp, p, -1, at::kFloat).mul_(scale).to(q.scalar_type());
+      dq.narrow(-2, r0, rows).copy_(Matmul(ds, k));
+      dk.add_(Matmul(ds.transpose(-2, -1), q_r));
     }
     return {dq, dk, dv, at::Tensor()};
   }
@@ -99,7 +125,7 @@ at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
   const bool graph =
       at::GradMode::is_enabled() && (q.requires_grad() || k.requires_grad() || v.requires_grad());
   if (graph) return RecomputedSoftmaxAttention::apply(q, k, v, scale);
-  return torch::matmul(AttentionProbabilities(q, k, scale), v);
+  return Matmul(AttentionProbabilities(q, k, scale).to(v.scalar_type()), v);
 #endif
 }
 
@@ -108,7 +134,7 @@ MlpImpl::MlpImpl(int64_t dim, int64_t hidden, int64_t out) {
   fc2 = register_module("fc2", torch::nn::Linear(hidden, out > 0 ? out : dim));
 }
 
-at::Tensor MlpImpl::forward(const at::Tensor& x) { return fc2(F::gelu(fc1(x))); }
+at::Tensor MlpImpl::forward(const at::Tensor& x) { return Project(fc2, F::gelu(Project(fc1, x))); }
 
 AttentionImpl::AttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
   qkv = register_module("qkv", torch::nn::Linear(dim, dim * 3));
@@ -118,14 +144,15 @@ AttentionImpl::AttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
 at::Tensor AttentionImpl::forward(const at::Tensor& x, const RopeTables& rope) {
   const int64_t B = x.size(0), N = x.size(1), C = x.size(2);
   // [B, N, 3, heads, hd] -> [3, B, heads, N, hd]
-  at::Tensor qkv_t = qkv(x).reshape({B, N, 3, num_heads, C / num_heads}).permute({2, 0, 3, 1, 4});
+  at::Tensor qkv_t =
+      Project(qkv, x).reshape({B, N, 3, num_heads, C / num_heads}).permute({2, 0, 3, 1, 4});
   at::Tensor q = qkv_t[0], k = qkv_t[1], v = qkv_t[2];
   if (rope.defined()) {
     q = ApplyRope(q, rope);
     k = ApplyRope(k, rope);
   }
   at::Tensor out = ScaledDotProductAttention(q, k, v).transpose(1, 2).reshape({B, N, C});
-  return proj(out);
+  return Project(proj, out);
 }
 
 CrossAttentionImpl::CrossAttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
@@ -139,15 +166,15 @@ at::Tensor CrossAttentionImpl::forward(const at::Tensor& query, const at::Tensor
                                        const RopeTables& qrope, const RopeTables& krope) {
   const int64_t B = query.size(0), Nq = query.size(1), C = query.size(2), Nk = memory.size(1);
   const int64_t hd = C / num_heads;
-  at::Tensor q = projq(query).reshape({B, Nq, num_heads, hd}).permute({0, 2, 1, 3});
-  at::Tensor k = projk(memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
-  at::Tensor v = projv(memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
+  at::Tensor q = Project(projq, query).reshape({B, Nq, num_heads, hd}).permute({0, 2, 1, 3});
+  at::Tensor k = Project(projk, memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
+  at::Tensor v = Project(projv, memory).reshape({B, Nk, num_heads, hd}).permute({0, 2, 1, 3});
   if (qrope.defined()) {
     q = ApplyRope(q, qrope);
     k = ApplyRope(k, krope);
   }
   at::Tensor out = ScaledDotProductAttention(q, k, v).transpose(1, 2).reshape({B, Nq, C});
-  return proj(out);
+  return Project(proj, out);
 }
 
 static torch::nn::LayerNorm MakeNorm(int64_t dim) {

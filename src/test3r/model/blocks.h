@@ -77,6 +77,15 @@ class DecoderBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(DecoderBlock);
 
+// Whether bf16 products of `t` must run in float32 to be bf16 products at all: without AVX-512,
+// LibTorch's CPU bf16 matmul and convolution skip oneDNN and accumulate in bf16 (relative error
+// 1 % at K = 64, 7 % at K = 4096, against 0.3 % with float32 accumulation), and run at a few
+// GFLOP/s. There they run in float32 on the bf16 operands and round the result to bf16, which is
+// what oneDNN's bf16 kernels (AVX512-BF16, AMX) compute.
+bool Bf16ProductsInFloat(const at::Tensor& t);
+// a @ b in a's dtype (both bf16 or both not), as a native bf16 kernel computes it.
+at::Tensor Matmul(const at::Tensor& a, const at::Tensor& b);
+
 // softmax(q k^T * scale) v over [B, heads, N, head_dim] tensors.
 at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
 

@@ -67,7 +67,7 @@ Encoded Dust3rImpl::encode(const at::Tensor& images, bool keep_patch_embed) {
     return out;
   }
   const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
-  RopeTables rope = MakeRopeTables(out.positions, head_dim, config_.rope_freq(), x.scalar_type());
+  RopeTables rope = MakeRopeTables(out.positions, head_dim, config_.rope_freq(), MatmulDtype());
   for (const auto& module : *enc_blocks) {
     auto blk = std::dynamic_pointer_cast<BlockImpl>(module);
     x = RunSegment(
@@ -93,7 +93,7 @@ at::Tensor Dust3rImpl::EncodeWithPrompts(const at::Tensor& patches, const at::Te
   at::Tensor enc_pos =
       torch::cat({torch::zeros({B, Np, 2}, positions.options()), positions + 1}, 1);
   const int64_t head_dim = config_.enc_embed_dim / config_.enc_num_heads;
-  RopeTables rope = MakeRopeTables(enc_pos, head_dim, config_.rope_freq(), patches.scalar_type());
+  RopeTables rope = MakeRopeTables(enc_pos, head_dim, config_.rope_freq(), MatmulDtype());
   at::Tensor x = torch::cat({P[0].unsqueeze(0).expand({B, Np, D}), patches}, 1);
   for (int64_t i = 0; i < depth; ++i) {
     auto blk = std::dynamic_pointer_cast<BlockImpl>(enc_blocks[i]);
@@ -112,12 +112,11 @@ at::Tensor Dust3rImpl::EncodeWithPrompts(const at::Tensor& patches, const at::Te
 
 Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
   const int64_t head_dim = config_.dec_embed_dim / config_.dec_num_heads;
-  RopeTables rope1 =
-      MakeRopeTables(e1.positions, head_dim, config_.rope_freq(), e1.tokens.scalar_type());
+  RopeTables rope1 = MakeRopeTables(e1.positions, head_dim, config_.rope_freq(), MatmulDtype());
   const bool same_grid = e1.height == e2.height && e1.width == e2.width;
-  RopeTables rope2 = same_grid ? rope1
-                               : MakeRopeTables(e2.positions, head_dim, config_.rope_freq(),
-                                                e2.tokens.scalar_type());
+  RopeTables rope2 =
+      same_grid ? rope1
+                : MakeRopeTables(e2.positions, head_dim, config_.rope_freq(), MatmulDtype());
   Decoded out;
   out.view1.push_back(e1.tokens);
   out.view2.push_back(e2.tokens);
@@ -179,6 +178,21 @@ void Dust3rImpl::set_checkpointing(bool on) {
     }
   }
   checkpointing_ = on;
+}
+
+void Dust3rImpl::set_matmul_dtype(at::ScalarType dtype) {
+  // The two embeddings stay float32 with the LayerNorms and heads: they are 0.3 % of the products
+  // of the 512-dpt model, and in bf16 they would round the input image and the encoder's output.
+  for (const nn::Module* part : std::initializer_list<const nn::Module*>{
+           enc_blocks.get(), dec_blocks.get(), dec_blocks2.get()}) {
+    for (const auto& m : part->modules(true)) {
+      if (auto* linear = m->as<nn::Linear>()) linear->to(dtype);
+    }
+  }
+}
+
+at::ScalarType Dust3rImpl::MatmulDtype() const {
+  return enc_blocks->ptr<BlockImpl>(0)->attn->qkv->weight.scalar_type();
 }
 
 bool Dust3rImpl::Recomputing() const { return checkpointing_ && at::GradMode::is_enabled(); }

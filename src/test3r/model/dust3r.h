@@ -80,6 +80,9 @@ class Dust3rImpl : public torch::nn::Module {
   // only, so the network's weights must be frozen (an Error otherwise).
   void set_checkpointing(bool on);
   bool checkpointing() const { return checkpointing_; }
+  // Mixed precision: the linear layers of the encoder and decoder blocks in `dtype`, e.g. bf16;
+  // the residual stream, LayerNorm, softmax, embeddings and heads stay float32.
+  void set_matmul_dtype(at::ScalarType dtype);
   // Token grid positions (y, x) for an h x w token grid, [B, h*w, 2] int64.
   static at::Tensor GridPositions(int64_t batch, int64_t h, int64_t w, const at::Device& device);
 
@@ -97,6 +100,7 @@ class Dust3rImpl : public torch::nn::Module {
   // Runs the encoder blocks with the prompt tokens in front of the patches.
   at::Tensor EncodeWithPrompts(const at::Tensor& patches, const at::Tensor& positions);
 
+  at::ScalarType MatmulDtype() const;  // the blocks' product dtype (bf16 when mixed)
   // Whether segments are checkpointed now: set_checkpointing is on and autograd records.
   bool Recomputing() const;
   // fn(inputs), checkpointed when Recomputing().

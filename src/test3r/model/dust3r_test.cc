@@ -186,3 +186,62 @@ TEST(ModelLoading, MastrLayoutRandomModelRoundTrips) {
 
 }  // namespace
 }  // namespace test3r::model
+
+namespace test3r::model {
+namespace {
+
+// Per-pixel |X - X_ref| / |X_ref| of [B, H, W, 3] pointmaps, flattened.
+at::Tensor RelativeErrors(const at::Tensor& x, const at::Tensor& ref) {
+  const at::Tensor r64 = ref.to(torch::kFloat64);
+  return ((x.to(torch::kFloat64) - r64).norm(2, -1) / r64.norm(2, -1)).flatten();
+}
+
+// {median, 99th percentile}
+std::pair<double, double> Quantiles(const at::Tensor& values) {
+  const at::Tensor sorted = std::get<0>(values.sort());
+  const int64_t n = sorted.numel();
+  return {sorted[n / 2].item<double>(), sorted[n * 99 / 100].item<double>()};
+}
+
+// Issue 12's bound on bf16 against fp32 pointmaps (median 1 %, p99 5 %) over the fixture's six
+// pointmaps. Rounding the weights to bf16 with float32 arithmetic is the floor of any bf16 path
+// (on case_b's first view its p99 alone is above 5 %); the mixed-precision arithmetic must add
+// little to it.
+TEST(MixedPrecision, Bf16PointmapsOfModelSmallStayNearTheWeightRoundingFloor) {
+  TEST3R_REQUIRE_FIXTURES();
+  const std::string dir = testing::FixturesDir() + "/model_small";
+  Dust3r fp32 = LoadModel(dir), bf16 = LoadModel(dir), rounded = LoadModel(dir);
+  bf16->set_matmul_dtype(torch::kBFloat16);
+  rounded->set_matmul_dtype(torch::kBFloat16);
+  rounded->set_matmul_dtype(torch::kFloat32);
+  const io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
+  torch::NoGradGuard no_grad;
+  std::vector<at::Tensor> mixed_errors, floor_errors;
+  for (const std::string c : {"case_a", "case_b", "case_c"}) {
+    const at::Tensor img1 = pairs.at(c + ".img1"), img2 = pairs.at(c + ".img2");
+    const PairOutput ref = fp32->forward(img1, img2), mixed = bf16->forward(img1, img2),
+                     floor = rounded->forward(img1, img2);
+    for (int view = 1; view <= 2; ++view) {
+      auto pts = [view](const PairOutput& o) { return view == 1 ? o.view1.pts3d : o.view2.pts3d; };
+      mixed_errors.push_back(RelativeErrors(pts(mixed), pts(ref)));
+      floor_errors.push_back(RelativeErrors(pts(floor), pts(ref)));
+      const auto [median, p99] = Quantiles(mixed_errors.back());
+      const auto [floor_median, floor_p99] = Quantiles(floor_errors.back());
+      std::cout << "[bf16] " << c << " view " << view << ": median " << 100 * median << " %, p99 "
+                << 100 * p99 << " % (weights rounded only: " << 100 * floor_median << " %, "
+                << 100 * floor_p99 << " %)\n";
+    }
+  }
+  const auto [median, p99] = Quantiles(torch::cat(mixed_errors));
+  const auto [floor_median, floor_p99] = Quantiles(torch::cat(floor_errors));
+  std::cout << "[bf16] all: median " << 100 * median << " %, p99 " << 100 * p99
+            << " % (weights rounded only: " << 100 * floor_median << " %, " << 100 * floor_p99
+            << " %)\n";
+  EXPECT_LE(median, 0.01);
+  EXPECT_LE(p99, 0.05);
+  EXPECT_LE(median, 1.5 * floor_median);
+  EXPECT_LE(p99, 1.5 * floor_p99);
+}
+
+}  // namespace
+}  // namespace test3r::model

@@ -72,9 +72,8 @@ void ApplyThreads(const RuntimeOptions& o) {
 void PlaceModel(Dust3r& model, const RuntimeOptions& o) {
   const c10::Device device = ResolveDevice(o);
   const at::ScalarType dtype = ResolveDtype(o);
-  model->to(device, dtype);
-  model->downstream_head1->to(torch::kFloat32);
-  model->downstream_head2->to(torch::kFloat32);
+  model->to(device, torch::kFloat32);
+  model->set_matmul_dtype(dtype);
 }
 
 c10::Device ModelDevice(Dust3r& model) {
@@ -85,9 +84,10 @@ c10::Device ModelDevice(Dust3r& model) {
 OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
   OptionTable t{{"device", &o->device, "cpu or cuda"}};
   if (with_dtype)
-    t.push_back({"dtype", &o->dtype,
-                 "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
-                 "elsewhere), fp32, bf16 or fp16 (CUDA only) for the transformer"});
+    t.push_back(
+        {"dtype", &o->dtype,
+         "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
+         "elsewhere), fp32, bf16 or fp16 (CUDA only) for the transformer blocks' matrix products"});
   t.push_back(OptionSpec{"threads", &o->threads, "LibTorch intra-op threads (0 = all cores)"}.Range(
       0, 1024));
   return t;

@@ -16,7 +16,8 @@ namespace test3r::model {
 
 struct RuntimeOptions {
   std::string device = "cpu";  // cpu | cuda
-  // auto | fp32 | bf16 | fp16 (encoder and decoder; heads stay fp32 as upstream). auto: bf16 where
+  // auto | fp32 | bf16 | fp16: the matrix products of the encoder and decoder blocks; the residual
+  // stream, LayerNorm, softmax, embeddings and heads stay fp32. auto: bf16 where
   // the CPU has native bf16 matrix kernels (AVX512-BF16 or AMX) and on CUDA, fp32 elsewhere.
   std::string dtype = "auto";
   int threads = 0;  // LibTorch intra-op threads; 0 = all cores

@@ -9,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include "test3r/model/blocks.h"
 #include "test3r/model/flops.h"
 #include "test3r/model/prompts.h"
 #include "test3r/model/runtime.h"
@@ -80,10 +81,11 @@ double MeasureMatmulGflops(const c10::Device& device, at::ScalarType dtype) {
   const int64_t n = 1024;
   auto opts = torch::TensorOptions().device(device).dtype(dtype);
   at::Tensor a = torch::randn({n, n}, opts), b = torch::randn({n, n}, opts);
-  // The warm-up decides the repeats: bf16 without native support runs at ~1 GFLOP/s.
-  const double warm = BestSeconds(1, device, [&] { torch::mm(a, b); });
+  // The network's product (model::Matmul): for bf16 without AVX-512, float32 products of the
+  // bf16 operands, since LibTorch's own kernel there sums in bf16 at a few GFLOP/s.
+  const double warm = BestSeconds(1, device, [&] { model::Matmul(a, b); });
   const double s =
-      std::min(warm, BestSeconds(warm > 0.2 ? 1 : 5, device, [&] { torch::mm(a, b); }));
+      std::min(warm, BestSeconds(warm > 0.2 ? 1 : 5, device, [&] { model::Matmul(a, b); }));
   return 2.0 * n * n * n / s / 1e9;
 }
 
