@@ -190,6 +190,42 @@ TEST(ModelLoading, MastrLayoutRandomModelRoundTrips) {
 namespace test3r::model {
 namespace {
 
+// Which weights set_matmul_dtype converts: the blocks' linear layers only; a Test3R-style
+// backward through the bf16 blocks reaches float32 prompts-like inputs.
+TEST(MixedPrecision, OnlyTheBlocksLinearLayersTurnBf16) {
+  ModelConfig c = ModelConfig::FromJson({{"enc_embed_dim", 32},
+                                         {"enc_depth", 2},
+                                         {"enc_num_heads", 2},
+                                         {"dec_embed_dim", 16},
+                                         {"dec_depth", 2},
+                                         {"dec_num_heads", 2},
+                                         {"pos_embed", "RoPE100"}},
+                                        "test");
+  Dust3r model = RandomModel(c, 2);
+  model->set_matmul_dtype(torch::kBFloat16);
+  int bf16 = 0;
+  for (const auto& p : model->named_parameters(true)) {
+    const std::string& name = p.key();
+    const bool block = name.rfind("enc_blocks.", 0) == 0 || name.rfind("dec_blocks", 0) == 0;
+    const bool linear = name.find("norm") == std::string::npos;
+    const auto expected = block && linear ? torch::kBFloat16 : torch::kFloat32;
+    EXPECT_EQ(p.value().scalar_type(), expected) << name;
+    bf16 += expected == torch::kBFloat16;
+  }
+  // Weight and bias of qkv, proj, fc1, fc2 per encoder block, and of projq, projk, projv and
+  // the cross proj too per decoder block.
+  EXPECT_EQ(bf16, 2 * 8 + 2 * 2 * 16);
+  const at::Tensor img = torch::rand({1, 3, 32, 48}, torch::requires_grad());
+  PairOutput out = model->forward(img, img.flip(-1));
+  EXPECT_EQ(out.view1.pts3d.scalar_type(), torch::kFloat32);
+  out.view1.pts3d.abs().sum().backward();
+  ASSERT_TRUE(img.grad().defined());
+  EXPECT_EQ(img.grad().scalar_type(), torch::kFloat32);
+  EXPECT_TRUE(torch::isfinite(img.grad()).all().item<bool>());
+  model->set_matmul_dtype(torch::kFloat32);
+  for (const auto& p : model->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat32);
+}
+
 // Per-pixel |X - X_ref| / |X_ref| of [B, H, W, 3] pointmaps, flattened.
 at::Tensor RelativeErrors(const at::Tensor& x, const at::Tensor& ref) {
   const at::Tensor r64 = ref.to(torch::kFloat64);
