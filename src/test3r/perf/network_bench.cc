@@ -273,7 +273,8 @@ std::string FormatNetworkBench(const NetworkBenchReport& r, const model::ModelCo
     << "cpu: " << r.cpu.model << " (" << r.cpu.Flags() << "), device " << r.device << ", threads "
     << r.threads << "\n"
     << std::fixed << std::setprecision(1) << "matmul 1024^3: fp32 " << r.matmul_gflops_fp32
-    << " GFLOP/s, bf16 " << r.matmul_gflops_bf16 << " GFLOP/s\n"
+    << " GFLOP/s, bf16 " << r.matmul_gflops_bf16 << " GFLOP/s"
+    << (r.cpu.avx512f ? "" : " (bf16 operands, float32 products: no AVX-512)") << "\n"
     << "pair " << o.width << "x" << o.height << ", dtype " << r.dtype << ", best of " << o.iters
     << ", peak memory " << std::setprecision(0) << r.pair_peak_rss_mb << " MB\n"
     << std::defaultfloat
