@@ -25,50 +25,84 @@ struct SideSums {
   std::vector<std::array<double, 12>> edge_grad;  // dR (9, row-major) and dt (3) per edge
 };
 
+// Pixels are taken kLanes at a time into float partial sums (independent lanes, so the compiler
+// vectorises them), which go to the double sums every kFlushPixels pixels.
+constexpr int kLanes = 8;
+constexpr int64_t kFlushPixels = 256;
+
+template <bool kL1, bool kGrad>
+__attribute__((target_clones("avx2", "default"))) void AccumulateSideOf(
+    const float* pred, const float* weight, const int64_t* image, int64_t E, int64_t A,
+    const float* world, float* world_grad, const float* rot, const float* trans, double scale,
+    int64_t begin, int64_t end, SideSums* sums) {
+  const float fscale = static_cast<float>(scale);
+  for (int64_t e = 0; e < E; ++e) {
+    float R[9], t[3];
+    for (int c = 0; c < 9; ++c) R[c] = rot[9 * e + c];
+    for (int c = 0; c < 3; ++c) t[c] = trans[3 * e + c];
+    const float* __restrict X = world + image[e] * A * 3;
+    float* __restrict gX = kGrad ? world_grad + image[e] * A * 3 : nullptr;
+    const float* __restrict p = pred + e * A * 3;
+    const float* __restrict w = weight + e * A;
+    double loss = 0;
+    double g[12] = {0};  // dR (row-major) and dt
+    for (int64_t a0 = begin; a0 < end; a0 += kFlushPixels) {
+      const int64_t a1 = std::min(end, a0 + kFlushPixels);
+      float lane_loss[kLanes] = {}, lane_g[12][kLanes] = {};
+      // One pixel into lane l of the partial sums.
+      auto pixel = [&](int64_t a, int l) {
+        const float px = p[3 * a], py = p[3 * a + 1], pz = p[3 * a + 2];
+        const float d0 = X[3 * a] - (R[0] * px + R[1] * py + R[2] * pz + t[0]);
+        const float d1 = X[3 * a + 1] - (R[3] * px + R[4] * py + R[5] * pz + t[1]);
+        const float d2 = X[3 * a + 2] - (R[6] * px + R[7] * py + R[8] * pz + t[2]);
+        const float sq = d0 * d0 + d1 * d1 + d2 * d2;
+        float k;  // d(w * dist) / d(d), per unit of d
+        if constexpr (kL1) {
+          const float dist = std::sqrt(sq);
+          lane_loss[l] += w[a] * dist;
+          k = dist > 0 ? w[a] / dist : 0.0f;  // as autograd's norm backward at 0
+        } else {
+          lane_loss[l] += w[a] * sq;
+          k = 2 * w[a];
+        }
+        if constexpr (kGrad) {
+          const float ks = k * fscale, k0 = ks * d0, k1 = ks * d1, k2 = ks * d2;
+          gX[3 * a] += k0;
+          gX[3 * a + 1] += k1;
+          gX[3 * a + 2] += k2;
+          // d(aligned)/dR = -k d pred^T, d/dt = -k d
+          lane_g[0][l] -= k0 * px, lane_g[1][l] -= k0 * py, lane_g[2][l] -= k0 * pz;
+          lane_g[3][l] -= k1 * px, lane_g[4][l] -= k1 * py, lane_g[5][l] -= k1 * pz;
+          lane_g[6][l] -= k2 * px, lane_g[7][l] -= k2 * py, lane_g[8][l] -= k2 * pz;
+          lane_g[9][l] -= k0, lane_g[10][l] -= k1, lane_g[11][l] -= k2;
+        }
+      };
+      int64_t a = a0;
+      for (; a + kLanes <= a1; a += kLanes)
+        for (int l = 0; l < kLanes; ++l) pixel(a + l, l);
+      for (int l = 0; a < a1; ++a, ++l) pixel(a, l);
+      for (int l = 0; l < kLanes; ++l) {
+        loss += lane_loss[l];
+        for (int c = 0; c < 12; ++c) g[c] += lane_g[c][l];
+      }
+    }
+    sums->loss += loss * scale;
+    if (kGrad)
+      for (int c = 0; c < 12; ++c) sums->edge_grad[e][c] += g[c];
+  }
+}
+
 void AccumulateSide(const float* pred, const float* weight, const int64_t* image, int64_t E,
                     int64_t A, const float* world, float* world_grad, const float* rot,
                     const float* trans, double scale, bool l1, int64_t begin, int64_t end,
                     SideSums* sums) {
-  for (int64_t e = 0; e < E; ++e) {
-    const float* R = rot + 9 * e;
-    const float* t = trans + 3 * e;
-    const float* X = world + image[e] * A * 3;
-    float* gX = world_grad ? world_grad + image[e] * A * 3 : nullptr;
-    const float* p = pred + e * A * 3;
-    const float* w = weight + e * A;
-    double loss = 0;
-    double g[12] = {0};
-    for (int64_t a = begin; a < end; ++a) {
-      const float px = p[3 * a], py = p[3 * a + 1], pz = p[3 * a + 2];
-      const float d0 = X[3 * a] - (R[0] * px + R[1] * py + R[2] * pz + t[0]);
-      const float d1 = X[3 * a + 1] - (R[3] * px + R[4] * py + R[5] * pz + t[1]);
-      const float d2 = X[3 * a + 2] - (R[6] * px + R[7] * py + R[8] * pz + t[2]);
-      const float sq = d0 * d0 + d1 * d1 + d2 * d2;
-      float k;  // d(w * dist) / d(d), per unit of d
-      if (l1) {
-        const float dist = std::sqrt(sq);
-        loss += static_cast<double>(w[a]) * dist;
-        k = dist > 0 ? w[a] / dist : 0.0f;  // as autograd's norm backward at 0
-      } else {
-        loss += static_cast<double>(w[a]) * sq;
-        k = 2 * w[a];
-      }
-      if (!gX) continue;
-      const float k0 = static_cast<float>(k * scale) * d0, k1 = static_cast<float>(k * scale) * d1,
-                  k2 = static_cast<float>(k * scale) * d2;
-      gX[3 * a] += k0;
-      gX[3 * a + 1] += k1;
-      gX[3 * a + 2] += k2;
-      // d(aligned)/dR = -k d pred^T, d/dt = -k d
-      g[0] -= k0 * px, g[1] -= k0 * py, g[2] -= k0 * pz;
-      g[3] -= k1 * px, g[4] -= k1 * py, g[5] -= k1 * pz;
-      g[6] -= k2 * px, g[7] -= k2 * py, g[8] -= k2 * pz;
-      g[9] -= k0, g[10] -= k1, g[11] -= k2;
-    }
-    sums->loss += loss * scale;
-    if (gX)
-      for (int c = 0; c < 12; ++c) sums->edge_grad[e][c] += g[c];
-  }
+  auto run = [&](auto accumulate) {
+    accumulate(pred, weight, image, E, A, world, world_grad, rot, trans, scale, begin, end, sums);
+  };
+  if (l1)
+    world_grad ? run(AccumulateSideOf<true, true>) : run(AccumulateSideOf<true, false>);
+  else
+    world_grad ? run(AccumulateSideOf<false, true>) : run(AccumulateSideOf<false, false>);
 }
 
 struct FusedPairwise : torch::autograd::Function<FusedPairwise> {
