@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include "test3r/model/dust3r.h"
+#include "test3r/model/model_testing.h"
 #include "test3r/model/weights.h"
 #include "test3r/util/error.h"
 
@@ -46,22 +47,10 @@ TEST(Checkpointed, AnUnusedOutputGetsNoGradient) {
   EXPECT_TRUE(torch::allclose(x.grad(), torch::full({3}, 2.0)));
 }
 
-ModelConfig TinyDpt() {
-  return ModelConfig::FromJson({{"enc_embed_dim", 32},
-                                {"enc_depth", 3},
-                                {"enc_num_heads", 2},
-                                {"dec_embed_dim", 16},
-                                {"dec_depth", 4},
-                                {"dec_num_heads", 2},
-                                {"head_type", "dpt"},
-                                {"pos_embed", "RoPE100"}},
-                               "test");
-}
-
 // Prompt gradients of one triplet-like loss through encoder, decoders and head 1, with and
 // without checkpointing, on portrait and landscape views (separate encoder calls).
 TEST(Checkpointing, PromptGradientsMatchTheFullGraph) {
-  Dust3r net = RandomModel(TinyDpt(), 7);
+  Dust3r net = RandomModel(TinyTestConfig(3, 4, "dpt"), 7);
   for (auto& p : net->parameters(true)) p.set_requires_grad(false);
   Prompts prompts = ZeroPrompts(3, 32, 4, PromptVariant::kDeep);
   prompts.tokens = (torch::randn(prompts.tokens.sizes()) * 0.1).set_requires_grad(true);
@@ -83,7 +72,7 @@ TEST(Checkpointing, PromptGradientsMatchTheFullGraph) {
 }
 
 TEST(Checkpointing, RefusesWeightsThatWantGradients) {
-  Dust3r net = RandomModel(TinyDpt(), 1);
+  Dust3r net = RandomModel(TinyTestConfig(3, 4, "dpt"), 1);
   EXPECT_THROW(net->set_checkpointing(true), Error);
   EXPECT_FALSE(net->checkpointing());
 }

@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "test3r/io/safetensors.h"
+#include "test3r/model/model_testing.h"
 #include "test3r/model/weights.h"
 #include "test3r/util/testing.h"
 
@@ -136,15 +137,7 @@ TEST(ModelArchitecture, FullSizeDptHasThePapersParameterCount) {
 }
 
 TEST(ModelArchitecture, PortraitAndMixedSizesRunUntransposed) {
-  ModelConfig c = ModelConfig::FromJson({{"enc_embed_dim", 32},
-                                         {"enc_depth", 1},
-                                         {"enc_num_heads", 2},
-                                         {"dec_embed_dim", 16},
-                                         {"dec_depth", 2},
-                                         {"dec_num_heads", 2},
-                                         {"pos_embed", "RoPE100"}},
-                                        "test");
-  Dust3r model = RandomModel(c, 1);
+  Dust3r model = RandomModel(TinyTestConfig(1, 2), 1);
   torch::NoGradGuard no_grad;
   PairOutput out = model->forward(torch::rand({1, 3, 64, 32}), torch::rand({1, 3, 32, 48}));
   EXPECT_EQ(out.view1.pts3d.sizes(), (std::vector<int64_t>{1, 64, 32, 3}));
@@ -184,24 +177,10 @@ TEST(ModelLoading, MastrLayoutRandomModelRoundTrips) {
   EXPECT_TRUE(torch::equal(x.view2.conf, y.view2.conf));
 }
 
-}  // namespace
-}  // namespace test3r::model
-
-namespace test3r::model {
-namespace {
-
-// Which weights set_matmul_dtype converts: the blocks' linear layers only; a Test3R-style
-// backward through the bf16 blocks reaches float32 prompts-like inputs.
+// Which weights set_matmul_dtype converts: the blocks' linear layers only; a backward through
+// the bf16 blocks reaches float32 inputs.
 TEST(MixedPrecision, OnlyTheBlocksLinearLayersTurnBf16) {
-  ModelConfig c = ModelConfig::FromJson({{"enc_embed_dim", 32},
-                                         {"enc_depth", 2},
-                                         {"enc_num_heads", 2},
-                                         {"dec_embed_dim", 16},
-                                         {"dec_depth", 2},
-                                         {"dec_num_heads", 2},
-                                         {"pos_embed", "RoPE100"}},
-                                        "test");
-  Dust3r model = RandomModel(c, 2);
+  Dust3r model = RandomModel(TinyTestConfig(2, 2), 2);
   model->set_matmul_dtype(torch::kBFloat16);
   int bf16 = 0;
   for (const auto& p : model->named_parameters(true)) {

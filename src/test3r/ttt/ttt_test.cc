@@ -8,6 +8,7 @@
 #include "test3r/image/image.h"
 #endif
 #include "test3r/io/safetensors.h"
+#include "test3r/model/model_testing.h"
 #include "test3r/model/weights.h"
 #include "test3r/ttt/tuner.h"
 #include "test3r/util/error.h"
@@ -157,15 +158,7 @@ TEST_F(PromptParity, WeightsGetNoGradient) {
 }
 
 TEST(Prompts, ZeroLengthPromptsChangeNothing) {
-  model::ModelConfig c = model::ModelConfig::FromJson({{"enc_embed_dim", 32},
-                                                       {"enc_depth", 2},
-                                                       {"enc_num_heads", 2},
-                                                       {"dec_embed_dim", 16},
-                                                       {"dec_depth", 2},
-                                                       {"dec_num_heads", 2},
-                                                       {"pos_embed", "RoPE100"}},
-                                                      "test");
-  model::Dust3r net = model::RandomModel(c, 3);
+  model::Dust3r net = model::RandomModel(model::TinyTestConfig(2, 2), 3);
   torch::NoGradGuard no_grad;
   const at::Tensor a = torch::rand({1, 3, 32, 48}), b = torch::rand({1, 3, 32, 48});
   model::PairOutput plain = net->forward(a, b);
@@ -267,16 +260,7 @@ namespace {
 // encoder batch of three, both pairs in one decoder batch), for a linear and a DPT head.
 TEST(TestTimeTraining, CheckpointedTripletGradientsMatchTheFullGraph) {
   for (const char* head : {"linear", "dpt"}) {
-    model::ModelConfig c = model::ModelConfig::FromJson({{"enc_embed_dim", 32},
-                                                         {"enc_depth", 3},
-                                                         {"enc_num_heads", 2},
-                                                         {"dec_embed_dim", 16},
-                                                         {"dec_depth", 4},
-                                                         {"dec_num_heads", 2},
-                                                         {"head_type", head},
-                                                         {"pos_embed", "RoPE100"}},
-                                                        "test");
-    model::Dust3r net = model::RandomModel(c, 5);
+    model::Dust3r net = model::RandomModel(model::TinyTestConfig(3, 4, head), 5);
     FreezeWeights(net);
     model::Prompts p = model::ZeroPrompts(3, 32, 2, PromptVariant::kDeep);
     p.tokens = (torch::randn(p.tokens.sizes()) * 0.1).set_requires_grad(true);
