@@ -21,10 +21,13 @@ std::string CliPath() {
 #endif
 }
 
-CliResult RunCli(const std::string& args) {
+CliResult RunCli(const std::string& args) { return RunCliUnder("", args); }
+
+CliResult RunCliUnder(const std::string& wrapper, const std::string& args) {
   const std::string dir = test3r::testing::MakeTempDir("t3cli");
   const std::string out = dir + "/out", err = dir + "/err";
-  const int status = std::system((CliPath() + " " + args + " >" + out + " 2>" + err).c_str());
+  const std::string command = (wrapper.empty() ? "" : wrapper + " ") + CliPath() + " " + args;
+  const int status = std::system((command + " >" + out + " 2>" + err).c_str());
   CliResult r;
   r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   r.out = ReadFile(out);

@@ -17,6 +17,8 @@ std::string CliPath();
 
 // Runs `test3r ARGS` through the shell, capturing stdout and stderr.
 CliResult RunCli(const std::string& args);
+// The same under a wrapper command (e.g. "strace -o F -e ..."), which receives the binary and ARGS.
+CliResult RunCliUnder(const std::string& wrapper, const std::string& args);
 
 // A failure as the CLI must report it: non-zero exit, exactly one line on stderr, containing
 // `fragment`.

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -86,16 +88,19 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   // A damaged checkpoint to resume from: the file is named, not LibTorch's zip reader.
   for (const char* damage : {"state", "optimizer"}) {
     const std::string copy = dir + "/damaged_" + damage;
-    fs::copy(dir + "/model", copy);
+    fs::copy(dir + "/model", copy, fs::copy_options::recursive);
+    const std::string checkpoint = copy + "/checkpoint-00000004";
     if (std::string(damage) == "state")
-      WriteFileAtomic(copy + "/trainer_state.json", "{\"step\": 1000000000000, \"rng\": \"1\"}");
+      WriteFileAtomic(checkpoint + "/trainer_state.json",
+                      "{\"step\": 1000000000000, \"rng\": \"1\"}");
     else
-      fs::resize_file(copy + "/optimizer.pt", 1000);
+      fs::resize_file(checkpoint + "/optimizer.pt", 1000);
     r = Cli("train --data " + dir + "/data --config " + dir + "/tiny.json --out " + copy +
             " --steps 8 --resume");
     EXPECT_NE(r.rc, 0) << damage;
-    EXPECT_NE(r.err.find(copy + (std::string(damage) == "state" ? "/trainer_state.json: step"
-                                                                : "/optimizer.pt: not a complete")),
+    EXPECT_NE(r.err.find(checkpoint + (std::string(damage) == "state"
+                                           ? "/trainer_state.json: step"
+                                           : "/optimizer.pt: not a complete")),
               std::string::npos)
         << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
@@ -111,6 +116,79 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   r = Cli("demo --weights " + dir + "/nothing --out " + dir + "/demo2");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find(dir + "/nothing"), std::string::npos) << r.err;
+  fs::remove_all(dir);
+}
+
+// The complete checkpoint folders of a training output (not a killed save's staging folders).
+std::vector<std::string> CheckpointFolders(const std::string& out) {
+  std::vector<std::string> names;
+  if (!fs::exists(out)) return names;
+  for (const auto& e : fs::directory_iterator(out)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("checkpoint-", 0) == 0 && name.find(".tmp") == std::string::npos)
+      names.push_back(name);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+// The loss log without its seconds column (wall time differs between runs).
+std::string LossesOf(const std::string& csv_path) {
+  std::istringstream in(ReadFile(csv_path));
+  std::string line, kept;
+  while (std::getline(in, line)) kept += line.substr(0, line.rfind(',')) + '\n';
+  return kept;
+}
+
+// A training run killed at any rename (each file a checkpoint writes, and the checkpoint folder
+// itself) and resumed gives the same bits as the run that was never interrupted: checkpoints are
+// whole or absent. The kill comes from strace's fault injection, as a user's kill -9 would.
+TEST(TrainCli, ResumeAfterAKillAtAnyRenameGivesTheUninterruptedBits) {
+  TEST3R_REQUIRE_CLI();
+  if (std::system("strace -V >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "no strace on PATH (scripts/setup.sh installs it)";
+  const std::string dir = testing::MakeTempDir("train_kill");
+  WriteFileAtomic(dir + "/tiny.json", kTinyConfig);
+  ASSERT_EQ(Cli("synth --out " + dir + "/data --scenes 2 --views 3 --width 64 --height 48").rc, 0);
+  const std::string train = "train --data " + dir + "/data --config " + dir +
+                            "/tiny.json --steps 4 --batch 2 --warmup 1 --save-every 2 --out ";
+  // The uninterrupted run, traced to count its renames.
+  const std::string trace = dir + "/renames.txt";
+  CliResult r = RunCliUnder("strace -f -qq -o " + trace + " -e trace=rename,renameat,renameat2",
+                            train + dir + "/ref --threads 2");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  std::istringstream lines(ReadFile(trace));
+  std::string line, syscall;
+  int renames = 0;
+  while (std::getline(lines, line)) {
+    const size_t at = line.find("rename");
+    if (at == std::string::npos) continue;
+    const std::string name = line.substr(at, line.find('(', at) - at);
+    if (!syscall.empty()) {
+      ASSERT_EQ(name, syscall) << "one rename call everywhere";
+    }
+    syscall = name;
+    ++renames;
+  }
+  ASSERT_GE(renames, 10) << "two checkpoints of several files each";
+  const std::string ref_weights = ReadFile(dir + "/ref/model.safetensors");
+  const std::string ref_losses = LossesOf(dir + "/ref/loss.csv");
+  for (int k = 1; k <= renames; ++k) {
+    const std::string out = dir + "/kill" + std::to_string(k);
+    r = RunCliUnder("strace -f -qq -o /dev/null -e trace=" + syscall + " -e inject=" + syscall +
+                        ":signal=KILL:when=" + std::to_string(k),
+                    train + out + " --threads 2");
+    EXPECT_NE(r.rc, 0) << "rename " << k << " was not interrupted";
+    // Killed before the first checkpoint: nothing to resume, the user starts again.
+    const bool committed = !CheckpointFolders(out).empty();
+    r = Cli(train + out + (committed ? " --resume" : ""));
+    ASSERT_EQ(r.rc, 0) << "after a kill at rename " << k << ": " << r.err;
+    EXPECT_EQ(ReadFile(out + "/model.safetensors"), ref_weights) << "kill at rename " << k;
+    EXPECT_EQ(LossesOf(out + "/loss.csv"), ref_losses) << "kill at rename " << k;
+    EXPECT_EQ(CheckpointFolders(out), std::vector<std::string>{"checkpoint-00000004"})
+        << "kill at rename " << k;
+    fs::remove_all(out);
+  }
   fs::remove_all(dir);
 }
 

@@ -132,10 +132,14 @@ TEST(Train, TwentyStepsLowerTheLossAndResumeContinues) {
   double first = 0, last = 0;
   for (int i = 0; i < 5; ++i) first += r.log[i].loss, last += r.log[15 + i].loss;
   EXPECT_LT(last, first) << "mean loss of steps 1-5 " << first / 5 << ", of 16-20 " << last / 5;
-  for (const char* f : {"model.safetensors", "config.json", "optimizer.pt", "trainer_state.json",
-                        "loss.csv", "loss.png"}) {
+  for (const char* f : {"model.safetensors", "config.json", "loss.csv", "loss.png",
+                        "checkpoint-00000020/model.safetensors", "checkpoint-00000020/config.json",
+                        "checkpoint-00000020/optimizer.pt", "checkpoint-00000020/trainer_state.json",
+                        "checkpoint-00000020/loss.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(o.out_dir) / f)) << f;
   }
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "checkpoint-00000010"))
+      << "only the newest checkpoint is kept";
   EXPECT_EQ(ReadLossCsv(o.out_dir + "/loss.csv").size(), 20u);
   // The saved model reproduces the trained one.
   model::Dust3r loaded = model::LoadModel(o.out_dir);

@@ -2,7 +2,10 @@
 
 #include <torch/torch.h>
 
+#include <unistd.h>
+
 #include <chrono>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -60,20 +63,79 @@ torch::optim::AdamW MakeOptimizer(model::Dust3r& model, const TrainOptions& o) {
   return torch::optim::AdamW(groups, torch::optim::AdamWOptions(o.lr));
 }
 
+// A checkpoint is one folder, checkpoint-<step>/, written under a temporary name and renamed into
+// place: a kill at any moment leaves either the whole folder or none of it, never weights of one
+// step beside the optimiser of another. Resume reads only these folders.
+constexpr const char* kCheckpointPrefix = "checkpoint-";
+
+std::string CheckpointName(int step) {
+  char name[32];
+  std::snprintf(name, sizeof(name), "%s%08d", kCheckpointPrefix, step);
+  return name;
+}
+
+// The step of a complete checkpoint folder's name, or -1 (other files, temporary folders).
+int CheckpointStep(const fs::path& entry) {
+  const std::string name = entry.filename().string();
+  const size_t prefix = std::strlen(kCheckpointPrefix);
+  if (name.size() != prefix + 8 || name.compare(0, prefix, kCheckpointPrefix) != 0) return -1;
+  int step = 0;
+  for (size_t i = prefix; i < name.size(); ++i) {
+    if (name[i] < '0' || name[i] > '9') return -1;
+    step = step * 10 + (name[i] - '0');
+  }
+  return step;
+}
+
+// Removes every checkpoint folder but `keep` (older steps, or temporary folders of a killed save).
+void RemoveCheckpointsExcept(const fs::path& out_dir, const std::string& keep) {
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(out_dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(kCheckpointPrefix, 0) == 0 && name != keep && entry.is_directory(ec))
+      fs::remove_all(entry.path(), ec);
+  }
+}
+
+// The newest complete checkpoint folder in out_dir, or an empty path.
+fs::path LatestCheckpoint(const fs::path& out_dir) {
+  fs::path latest;
+  int latest_step = -1;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(out_dir, ec)) {
+    const int step = entry.is_directory(ec) ? CheckpointStep(entry.path()) : -1;
+    if (step > latest_step) latest_step = step, latest = entry.path();
+  }
+  return latest;
+}
+
 void SaveCheckpoint(model::Dust3r& model, torch::optim::AdamW& optimizer, int step,
                     const std::mt19937_64& rng, const std::vector<StepLog>& log,
                     const TrainOptions& o, bool half) {
-  model::SaveModel(model, o.out_dir, half);
-  const std::string optimizer_path = (fs::path(o.out_dir) / kOptimizerFile).string();
-  WriteFileAtomic(optimizer_path, [&](const std::string& tmp) { torch::save(optimizer, tmp); });
+  const fs::path out(o.out_dir);
+  const std::string name = CheckpointName(step);
+  const fs::path staging = out / (name + ".tmp" + std::to_string(::getpid()));
+  std::error_code ec;
+  fs::remove_all(staging, ec);
+  // The resume state: float32 weights (exact), optimiser, step and sampler state, the loss log.
+  model::SaveModel(model, staging.string(), /*half_precision=*/false);
+  WriteFileAtomic((staging / kOptimizerFile).string(),
+                  [&](const std::string& tmp) { torch::save(optimizer, tmp); });
   std::ostringstream rng_state;
   rng_state << rng;
   nlohmann::json state = {{"step", step},     {"rng", rng_state.str()},
                           {"steps", o.steps}, {"batch", o.batch},
                           {"lr", o.lr},       {"seed", o.seed}};
-  WriteFileAtomic((fs::path(o.out_dir) / kStateFile).string(), state.dump(2) + "\n");
-  WriteFileAtomic((fs::path(o.out_dir) / kLossCsv).string(), LossCsv(log));
-  WriteFileAtomic((fs::path(o.out_dir) / "loss.png").string(), PlotLossPng(log));
+  WriteFileAtomic((staging / kStateFile).string(), state.dump(2) + "\n");
+  WriteFileAtomic((staging / kLossCsv).string(), LossCsv(log));
+  // What `--weights OUT` loads, written before the checkpoint is committed, so that a committed
+  // checkpoint always has them beside it (a kill before the commit replays the same steps).
+  model::SaveModel(model, o.out_dir, half);
+  WriteFileAtomic((out / kLossCsv).string(), LossCsv(log));
+  WriteFileAtomic((out / "loss.png").string(), PlotLossPng(log));
+  fs::rename(staging, out / name, ec);  // the commit point
+  if (ec) Fail("cannot write checkpoint ", (out / name).string(), ": ", ec.message());
+  RemoveCheckpointsExcept(out, name);
 }
 
 }  // namespace
@@ -131,9 +193,17 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
   TrainResult result;
   std::vector<StepLog> log;
   if (resume) {
-    const fs::path dir(o.out_dir);
-    if (!fs::exists(dir / kStateFile)) Fail(o.out_dir, ": no ", kStateFile, " to resume from");
-    model::Dust3r saved = model::LoadModel(o.out_dir);
+    const fs::path dir = LatestCheckpoint(o.out_dir);
+    if (dir.empty()) {
+      if (fs::exists(fs::path(o.out_dir) / kStateFile))
+        Fail(o.out_dir, ": its ", kStateFile,
+             " is from a build before whole-folder checkpoints and cannot be checked whole; "
+             "continue from its weights with --init ",
+             o.out_dir);
+      Fail(o.out_dir, ": no ", kCheckpointPrefix, "<step> folder to resume from");
+    }
+    RemoveCheckpointsExcept(o.out_dir, dir.filename().string());  // a killed save's leftovers
+    model::Dust3r saved = model::LoadModel(dir.string());
     {
       torch::NoGradGuard no_grad;
       auto target = model->named_parameters(true);
@@ -155,13 +225,18 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
     if (!step.is_number_integer() || step.get<int64_t>() < 0 || step.get<int64_t>() > kMaxSteps)
       Fail(state_file, ": step ", step.dump(), " is not an integer in [0, ", kMaxSteps, "]");
     result.first_step = step.get<int>();
+    if (result.first_step != CheckpointStep(dir))
+      Fail(state_file, ": step ", result.first_step, " does not match its folder ",
+           dir.filename().string());
     if (!state.contains("rng") || !state["rng"].is_string())
       Fail(state_file, ": no random generator state (\"rng\")");
     std::istringstream rng_state(state["rng"].get<std::string>());
     rng_state >> rng;
     if (!rng_state) Fail(state_file, ": the random generator state (\"rng\") is damaged");
     log = ReadLossCsv((dir / kLossCsv).string());
-    log.resize(std::min<size_t>(log.size(), result.first_step));
+    if (log.size() != static_cast<size_t>(result.first_step))
+      Fail((dir / kLossCsv).string(), ": ", log.size(), " rows for a checkpoint of step ",
+           result.first_step);
   }
 
   if (result.first_step >= o.steps) {

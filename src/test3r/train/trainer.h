@@ -7,8 +7,12 @@
 //
 // Output directory:
 //   model.safetensors, config.json   the latest weights (what `--weights DIR` loads)
-//   optimizer.pt, trainer_state.json what --resume continues from (step, sampler RNG)
 //   loss.csv, loss.png               every step's loss and learning rate; the curve
+//   checkpoint-<step>/               what --resume continues from: float32 weights, config.json,
+//                                    optimizer.pt, trainer_state.json (step, sampler RNG),
+//                                    loss.csv. Written under a temporary name and renamed into
+//                                    place, so that it is whole or absent after a kill at any
+//                                    moment; only the newest is kept.
 
 #include <cstdint>
 #include <functional>
@@ -59,7 +63,8 @@ struct TrainResult {
 using TrainProgress = std::function<void(const StepLog& step, int total)>;
 
 // Trains `model` in place. With `resume`, the weights, the optimiser state, the step and the
-// sampler's RNG come from options.out_dir (Error when it holds no checkpoint).
+// sampler's RNG come from the newest checkpoint folder in options.out_dir (Error when it holds
+// none); the run then gives the same bits as one that was never interrupted.
 TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOptions& options,
                   bool resume = false, const TrainProgress& progress = {});
 
