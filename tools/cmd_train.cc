@@ -18,6 +18,7 @@ struct TrainArgs {
   std::string dataset = "synthetic";
   std::string config;  // a fresh model of this architecture
   std::string init;    // or start from these weights (fine-tuning)
+  std::string pretrained;  // with --config: the matching tensors of these weights (e.g. a backbone)
   uint64_t init_seed = 0;
   int size = 0;  // 0: the dataset images' width
   bool resume = false;
@@ -26,6 +27,8 @@ struct TrainArgs {
 
 void RunTrain(TrainArgs& a) {
   if (a.config.empty() == a.init.empty()) Fail("train: give exactly one of --config and --init");
+  if (!a.pretrained.empty() && a.config.empty())
+    Fail("train: --pretrained fills a fresh --config model (--init loads a whole model)");
   model::ApplyThreads(a.runtime);
   model::ResolveDevice(a.runtime);  // a bad --device or --dtype fails before the data loads
   model::ResolveDtype(a.runtime);
@@ -35,6 +38,12 @@ void RunTrain(TrainArgs& a) {
   model::Dust3r net = a.init.empty()
                           ? model::RandomModel(model::ReadConfigFile(a.config), a.init_seed)
                           : model::LoadModel(a.init);
+  if (!a.pretrained.empty() && !a.resume) {
+    const std::vector<std::string> fresh = model::LoadMatchingWeights(net, a.pretrained);
+    std::cout << "initialised from " << a.pretrained << " except " << fresh.size()
+              << " tensors that it lacks or shapes differently"
+              << (fresh.empty() ? "" : " (" + fresh.front() + ", ...)") << "\n";
+  }
   const model::InputSize input = net->config().Input(a.size);
   data.size = input.size;
   data.patch_size = input.patch_size;
@@ -78,6 +87,9 @@ void RegisterTrain(CLI::App& app) {
        {"dataset", &args->dataset, "its layout: synthetic, 7scenes, nrgbd"},
        {"config", &args->config, "config.json of a fresh model"},
        {"init", &args->init, "weights to fine-tune instead of --config"},
+       {"pretrained", &args->pretrained,
+        "with --config: start from the tensors of these weights whose names and shapes match "
+        "(upstream's --pretrained, strict=False), e.g. a trained backbone under a new head"},
        OptionSpec{"init-seed", &args->init_seed, "seed of the fresh model's initialisation"}
            .AnyValue(),
        model::SizeOption(&args->size)});

@@ -233,6 +233,25 @@ Dust3r RandomModel(const ModelConfig& config, uint64_t seed) {
   return model;
 }
 
+std::vector<std::string> LoadMatchingWeights(Dust3r& model, const std::string& path) {
+  const Checkpoint checkpoint = ReadCheckpoint(path);
+  std::vector<std::string> kept;
+  size_t copied = 0;
+  torch::NoGradGuard no_grad;
+  for (auto& item : model->named_parameters(true)) {
+    const auto it = checkpoint.tensors.find(item.key());
+    if (it == checkpoint.tensors.end() || !it->second.sizes().equals(item.value().sizes())) {
+      kept.push_back(item.key());
+      continue;
+    }
+    item.value().copy_(it->second.to(item.value().options()));
+    ++copied;
+  }
+  if (copied == 0)
+    Fail(checkpoint.weights_path, ": no tensor matches the model's names and shapes");
+  return kept;
+}
+
 void SaveModel(Dust3r& model, const std::string& dir, bool half_precision) {
   std::error_code ec;
   fs::create_directories(dir, ec);

@@ -7,6 +7,7 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 #include "test3r/model/config.h"
 #include "test3r/model/dust3r.h"
@@ -37,6 +38,12 @@ Dust3r LoadModel(const std::string& path);
 // from a config.json (upstream's default DPT dims unless the config carries "dpt_head_dims").
 Dust3r RandomModel(const ModelConfig& config, uint64_t seed = 0);
 ModelConfig ReadConfigFile(const std::string& path);
+
+// Upstream train.py's --pretrained (load_state_dict with strict=False): copies into `model` every
+// tensor of the checkpoint at `path` whose name and shape match, e.g. a trained backbone into a
+// model with another head. Returns the names of the model's tensors left as they were; Error when
+// nothing matches (the wrong checkpoint).
+std::vector<std::string> LoadMatchingWeights(Dust3r& model, const std::string& path);
 
 // Saves weights as safetensors + config.json in `dir` (atomically), loadable by LoadModel.
 void SaveModel(Dust3r& model, const std::string& dir, bool half_precision = false);
