@@ -30,7 +30,7 @@ void RunAlign(AlignArgs& a) {
   const Stopwatch load_time;
   recon::PairsFile file = recon::LoadPairs(a.pairs);
   a.alignment.Resolve(&o);
-  exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite);
+  exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite, {a.pairs});
   align::PairPredictions& p = file.predictions;
   for (auto* list : {&p.pts3d_i, &p.conf_i, &p.pts3d_j, &p.conf_j})
     for (auto& t : *list) t = t.to(device);

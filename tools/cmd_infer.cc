@@ -26,7 +26,9 @@ struct InferArgs {
 
 void RunInfer(const InferArgs& a) {
   if (a.images.size() != 2) Fail("infer takes exactly two images, got ", a.images.size());
-  exporter::CheckPairFolder(a.out, a.overwrite);
+  std::vector<std::string> inputs = a.source.Files();
+  inputs.insert(inputs.end(), a.images.begin(), a.images.end());
+  exporter::CheckPairFolder(a.out, a.overwrite, inputs);
   Stopwatch load_model;
   model::Dust3r net = MakeModel(a.source, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";

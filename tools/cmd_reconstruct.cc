@@ -40,9 +40,9 @@ void RunReconstruct(ReconstructArgs& a) {
       a.images_dir.empty() ? a.images : image::ListImages(a.images_dir);
   if (paths.empty()) Fail("no images: give IMAGES... or --images DIR");
   a.alignment.Resolve(&o);
-  exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite);
   std::vector<std::string> inputs = a.source.Files();
   inputs.insert(inputs.end(), paths.begin(), paths.end());
+  exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite, inputs);
   for (const auto& [file, flag] :
        {std::pair{a.save_pairs, "--save-pairs"}, std::pair{a.save_prompts, "--save-prompts"}}) {
     if (file.empty()) continue;

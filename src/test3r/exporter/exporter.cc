@@ -33,6 +33,15 @@ const std::vector<std::string> kSceneOutputNames = {"scene.npz",   "scene.ply", 
                                                     "depth",       "conf",      "preview"};
 const std::vector<std::string> kPairOutputNames = {"pts3d_1.npy", "conf_1.npy", "pts3d_2.npy",
                                                    "conf_2.npy", "preview.ply"};
+
+// The images' files: the export never replaces them (an input photo inside the output folder at
+// an output's path, such as OUT/depth/000.png).
+std::vector<std::string> ImageFiles(const std::vector<image::Image>& images) {
+  std::vector<std::string> files;
+  for (const image::Image& im : images)
+    if (!im.path.empty()) files.push_back(im.path);
+  return files;
+}
 }  // namespace
 
 std::array<std::array<double, 3>, 3> Intrinsics::Matrix() const {
@@ -226,7 +235,7 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
                           const std::string& out_dir, const ExportOptions& options) {
   torch::NoGradGuard no_grad;
   const std::vector<View> views = internal::PrepareViews(scene, images);
-  OutputFolder folder(out_dir, kSceneOutputNames, options.overwrite);
+  OutputFolder folder(out_dir, kSceneOutputNames, options.overwrite, ImageFiles(images));
   const fs::path out(folder.staging());
   ExportSummary summary;
   auto rel = [&](const std::string& r) {
@@ -358,7 +367,7 @@ void AppendPoints(const at::Tensor& pts, const at::Tensor& conf, const at::Tenso
 size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at::Tensor& pts3d_2,
                   const at::Tensor& conf_2, const image::Image& image1, const image::Image& image2,
                   const std::string& out_dir, bool overwrite) {
-  OutputFolder folder(out_dir, kPairOutputNames, overwrite);
+  OutputFolder folder(out_dir, kPairOutputNames, overwrite, ImageFiles({image1, image2}));
   const fs::path out(folder.staging());
   io::SaveNpy((out / "pts3d_1.npy").string(), pts3d_1.to(torch::kFloat32));
   io::SaveNpy((out / "conf_1.npy").string(), conf_1.to(torch::kFloat32));
@@ -372,12 +381,14 @@ size_t ExportPair(const at::Tensor& pts3d_1, const at::Tensor& conf_1, const at:
   return cloud.size();
 }
 
-void CheckSceneFolder(const std::string& dir, bool overwrite) {
-  CheckOutputFolder(dir, kSceneOutputNames, overwrite);
+void CheckSceneFolder(const std::string& dir, bool overwrite,
+                      const std::vector<std::string>& inputs) {
+  CheckOutputFolder(dir, kSceneOutputNames, overwrite, inputs);
 }
 
-void CheckPairFolder(const std::string& dir, bool overwrite) {
-  CheckOutputFolder(dir, kPairOutputNames, overwrite);
+void CheckPairFolder(const std::string& dir, bool overwrite,
+                     const std::vector<std::string>& inputs) {
+  CheckOutputFolder(dir, kPairOutputNames, overwrite, inputs);
 }
 
 OptionTable ExportOptionTable(ExportOptions* o) {

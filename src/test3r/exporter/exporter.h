@@ -68,14 +68,18 @@ struct Intrinsics {
 // image::Image). COLMAP puts pixel centres at +0.5: add 0.5 to cx, cy for its files.
 Intrinsics ToOriginal(const Intrinsics& network, const image::Image& image);
 
-// Before any work: an Error when `dir` cannot be written, or holds an earlier run's outputs and
-// not `overwrite` (util/output_folder.h).
-void CheckSceneFolder(const std::string& dir, bool overwrite);
-void CheckPairFolder(const std::string& dir, bool overwrite);
+// Before any work: an Error when `dir` cannot be written, holds an earlier run's outputs and not
+// `overwrite`, or when the export would replace or remove one of `inputs`, the files the run reads
+// (util/output_folder.h).
+void CheckSceneFolder(const std::string& dir, bool overwrite,
+                      const std::vector<std::string>& inputs = {});
+void CheckPairFolder(const std::string& dir, bool overwrite,
+                     const std::vector<std::string>& inputs = {});
 
 // images: one per scene view, giving path, sizes, scale/crop and (when defined) rgb; views without
 // rgb are coloured grey. The output directory is created; the files appear together when all are
-// written, replacing an earlier run's only with options.overwrite. Errors name the file.
+// written, replacing an earlier run's only with options.overwrite, and never replacing or removing
+// one of the images' files. Errors name the file.
 ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Image>& images,
                           const std::string& out_dir, const ExportOptions& options = {});
 

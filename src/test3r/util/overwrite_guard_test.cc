@@ -39,5 +39,20 @@ TEST(OverwriteGuard, RefusesAnInputUnderAnySpelling) {
   fs::remove_all(dir);
 }
 
+// OutputFolder::Commit relies on this: an output path that reaches an input through a symlinked
+// folder (OUT/depth -> the photos' folder) is the input.
+TEST(OverwriteGuard, RefusesAnInputReachedThroughASymlinkedFolder) {
+  const std::string dir = testing::MakeTempDir("t3guard");
+  fs::create_directories(dir + "/photos");
+  fs::create_directories(dir + "/out");
+  WriteFileAtomic(dir + "/photos/000.png", "x");
+  fs::create_directory_symlink("../photos", dir + "/out/depth");
+  EXPECT_THROW(CheckNotAnInput(dir + "/out/depth/000.png", {dir + "/photos/000.png"}, "output"),
+               Error);
+  EXPECT_NO_THROW(CheckNotAnInput(dir + "/out/depth/001.png", {dir + "/photos/000.png"}, "output"));
+  EXPECT_NO_THROW(CheckNotAnInput(dir + "/out/new/000.png", {dir + "/photos/000.png"}, "output"));
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace test3r
