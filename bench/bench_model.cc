@@ -4,8 +4,11 @@
 #include <benchmark/benchmark.h>
 #include <torch/torch.h>
 
+#include <cmath>
 #include <cstdlib>
 
+#include "test3r/model/attention.h"
+#include "test3r/model/blocks.h"
 #include "test3r/model/dust3r.h"
 #include "test3r/model/flops.h"
 #include "test3r/model/weights.h"
@@ -65,6 +68,43 @@ void BM_DecoderAndHeads(benchmark::State& state) {
 
 BENCHMARK(BM_Encoder)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DecoderAndHeads)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
+
+// Attention alone at ViT-L's shape (B = 2, 16 heads, hd 64) for N = M tokens: the fused CPU
+// kernel (range(1) = 1) against the unfused matmul + float32 softmax + matmul (range(1) = 0).
+// FLOPs: the two products, 4 B heads N M hd.
+void BM_Attention(benchmark::State& state) {
+  torch::NoGradGuard no_grad;
+  const int64_t batch = 2, heads = 16, hd = 64, tokens = state.range(0);
+  const bool fused = state.range(1) != 0;
+  // q, k, v as the blocks make them: permuted views of [B, N, heads, hd].
+  auto tokens_of = [&] { return torch::randn({batch, tokens, heads, hd}).permute({0, 2, 1, 3}); };
+  const at::Tensor q = tokens_of(), k = tokens_of(), v = tokens_of();
+  const double scale = 1.0 / std::sqrt(static_cast<double>(hd));
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(fused ? test3r::model::FusedAttention(q, k, v, scale)
+                                   : test3r::model::UnfusedAttention(q, k, v, scale));
+  }
+  state.SetLabel(fused ? "fused" : "matmul+softmax");
+  state.counters["GFLOP/s"] = benchmark::Counter(4.0 * batch * heads * tokens * tokens * hd / 1e9,
+                                                 benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// The fp32 GEMM rate the attention is measured against: at::mm of n x n by n x n.
+void BM_Sgemm(benchmark::State& state) {
+  torch::NoGradGuard no_grad;
+  const int64_t n = state.range(0);
+  const at::Tensor a = torch::randn({n, n}), b = torch::randn({n, n});
+  for (auto _ : state) benchmark::DoNotOptimize(at::mm(a, b));
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(2.0 * n * n * n / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+BENCHMARK(BM_Attention)
+    ->ArgsProduct({{196, 768, 1536}, {0, 1}})
+    ->ArgNames({"tokens", "fused"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_Sgemm)->Arg(1024)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 

@@ -2,8 +2,10 @@
 
 #include <torch/torch.h>
 
+#include <chrono>
 #include <cmath>
 
+#include "test3r/model/attention.h"
 #include "test3r/util/cpu.h"
 
 namespace test3r::model {
@@ -70,63 +72,50 @@ at::Tensor ApplyRope(const at::Tensor& tokens, const RopeTables& rope) {
 #if TORCH_VERSION_MAJOR < 2
 namespace {
 
-// In float32 whatever the dtype of q and k: a bf16 softmax over 800 keys loses the small weights.
+// The unfused expression's probabilities, in float32 whatever the dtype of q and k: a bf16
+// softmax over 800 keys loses the small weights.
 at::Tensor AttentionProbabilities(const at::Tensor& q, const at::Tensor& k, double scale) {
   return Matmul(q, k.transpose(-2, -1)).to(at::kFloat).mul_(scale).softmax(-1);
 }
 
-// Query rows per slice in the backward pass: the [B, heads, rows, M] slices stay small.
-constexpr int64_t kBackwardQueryRows = 256;
-
-// softmax(q k^T * scale) v whose backward recomputes the probabilities from q and k instead of
-// keeping the N x M matrix per head (the largest activation of a ViT block: 16 heads x 800^2
-// floats per image at 512x384), slice by slice of query rows.
-struct RecomputedSoftmaxAttention : torch::autograd::Function<RecomputedSoftmaxAttention> {
-  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& q,
-                            const at::Tensor& k, const at::Tensor& v, double scale) {
-    ctx->save_for_backward({q, k, v});
-    ctx->saved_data["scale"] = scale;
-    at::AutoGradMode no_graph(false);
-    return Matmul(AttentionProbabilities(q, k, scale).to(v.scalar_type()), v);
-  }
-
-  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
-                                                 torch::autograd::variable_list grad_out) {
-    const auto saved = ctx->get_saved_variables();
-    const at::Tensor &q = saved[0], &k = saved[1], &v = saved[2];
-    const double scale = ctx->saved_data["scale"].toDouble();
-    const at::Tensor dout = grad_out[0];
-    at::Tensor dq = torch::empty_like(q), dk = torch::zeros_like(k), dv = torch::zeros_like(v);
-    const int64_t n = q.size(-2);
-    for (int64_t r0 = 0; r0 < n; r0 += kBackwardQueryRows) {
-      const int64_t rows = std::min(kBackwardQueryRows, n - r0);
-      const at::Tensor q_r = q.narrow(-2, r0, rows), dout_r = dout.narrow(-2, r0, rows);
-      const at::Tensor p = AttentionProbabilities(q_r, k, scale);  // [B, h, rows, M], float32
-      dv.add_(Matmul(p.to(v.scalar_type()).transpose(-2, -1), dout_r));
-      const at::Tensor dp = Matmul(dout_r, v.transpose(-2, -1)).to(at::kFloat);
-      const at::Tensor ds =
-          at::_softmax_backward_data(dp, p, -1, at::kFloat).mul_(scale).to(q.scalar_type());
-      dq.narrow(-2, r0, rows).copy_(Matmul(ds, k));
-      dk.add_(Matmul(ds.transpose(-2, -1), q_r));
-    }
-    return {dq, dk, dv, at::Tensor()};
-  }
-};
-
 }  // namespace
 #endif
+
+bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
+  return FusedAttentionSupports(q, k, v);
+}
+
+at::Tensor UnfusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,
+                            double scale) {
+#if TORCH_VERSION_MAJOR >= 2
+  return at::scaled_dot_product_attention(q, k, v, {}, 0.0, false, scale);
+#else
+  return Matmul(AttentionProbabilities(q, k, scale).to(v.scalar_type()), v);
+#endif
+}
+
+namespace {
+AttentionStats* installed_attention_stats = nullptr;
+}  // namespace
+
+void SetAttentionStats(AttentionStats* stats) { installed_attention_stats = stats; }
 
 at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
                                      const at::Tensor& v) {
   const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
-#if TORCH_VERSION_MAJOR >= 2
-  return at::scaled_dot_product_attention(q, k, v, {}, 0.0, false, scale);
-#else
-  const bool graph =
-      at::GradMode::is_enabled() && (q.requires_grad() || k.requires_grad() || v.requires_grad());
-  if (graph) return RecomputedSoftmaxAttention::apply(q, k, v, scale);
-  return Matmul(AttentionProbabilities(q, k, scale).to(v.scalar_type()), v);
-#endif
+  auto attend = [&] {
+    return UsesFusedAttention(q, k, v) ? FusedAttention(q, k, v, scale)
+                                       : UnfusedAttention(q, k, v, scale);
+  };
+  AttentionStats* stats = installed_attention_stats;
+  if (stats == nullptr) return attend();
+  const auto start = std::chrono::steady_clock::now();
+  at::Tensor out = attend();
+  if (out.is_cuda()) torch::cuda::synchronize();
+  stats->seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  stats->gflop += 4.0 * q.size(0) * q.size(1) * q.size(2) * k.size(2) * q.size(3) / 1e9;
+  ++stats->calls;
+  return out;
 }
 
 MlpImpl::MlpImpl(int64_t dim, int64_t hidden, int64_t out) {

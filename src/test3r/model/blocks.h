@@ -86,7 +86,22 @@ bool Bf16ProductsInFloat(const at::Tensor& t);
 // a @ b in a's dtype (both bf16 or both not), as a native bf16 kernel computes it.
 at::Tensor Matmul(const at::Tensor& a, const at::Tensor& b);
 
-// softmax(q k^T * scale) v over [B, heads, N, head_dim] tensors.
+// softmax(q k^T * scale) v over [B, heads, N, head_dim] queries and [B, heads, M, head_dim] keys
+// and values, scale = 1 / sqrt(head_dim): the fused kernel of attention.h where it applies
+// (UsesFusedAttention: CPU float32 / bf16), UnfusedAttention elsewhere (CUDA).
 at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
+
+// Time and FLOPs (4 B heads N M head_dim per call: q k^T and p v) of ScaledDotProductAttention
+// while installed: test3r bench's attention row. One installed at a time, used from one thread.
+struct AttentionStats {
+  double seconds = 0, gflop = 0;
+  int64_t calls = 0;
+};
+void SetAttentionStats(AttentionStats* stats);  // nullptr: none (the default)
+bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
+// ATen's attention: at::scaled_dot_product_attention on LibTorch >= 2; before, q k^T, a float32
+// softmax and P v, differentiated by autograd (it keeps the N x M probabilities).
+at::Tensor UnfusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,
+                            double scale);
 
 }  // namespace test3r::model

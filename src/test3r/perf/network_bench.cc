@@ -74,6 +74,12 @@ PairStages TimePair(model::Dust3r& net, int64_t H, int64_t W, int iters) {
     net->head(1, d.view1, H, W);
     net->head(2, d.view2, H, W);
   });
+  model::AttentionStats attention;
+  model::SetAttentionStats(&attention);
+  net->decode(net->encode(pair).Slice(0, 1), e2);
+  model::SetAttentionStats(nullptr);
+  s.attention = attention.seconds;
+  s.attention_gflop = attention.gflop;
   return s;
 }
 
@@ -187,6 +193,7 @@ std::string FormatPairStages(const PairStages& t, const model::ModelConfig& c, i
   row("decoder (both)", t.decoder, f_dec);
   row("heads (both)", t.heads, f_head);
   row("pair total", t.total(), f_enc + f_dec + f_head);
+  if (t.attention > 0) row("  attention (enc+dec)", t.attention, t.attention_gflop * 1e9);
   return out.str();
 }
 
@@ -238,6 +245,14 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
   return r;
 }
 
+nlohmann::json LibTorchJson(const model::LibTorchInfo& t) {
+  return {{"version", t.version},
+          {"blas", t.blas},
+          {"onednn", t.onednn},
+          {"cpu_capability", t.capability},
+          {"cuda_build", t.cuda}};
+}
+
 std::string NetworkBenchJson(const NetworkBenchReport& r) {
   nlohmann::json j = {
       {"height", r.options.height},
@@ -250,10 +265,13 @@ std::string NetworkBenchJson(const NetworkBenchReport& r) {
       {"pair_stages_seconds",
        {{"encoder", r.pair.encoder}, {"decoder", r.pair.decoder}, {"heads", r.pair.heads}}},
       {"pair_peak_rss_mb", r.pair_peak_rss_mb},
+      {"attention_seconds", r.pair.attention},
+      {"attention_gflop", r.pair.attention_gflop},
       {"matmul_gflops_fp32", r.matmul_gflops_fp32},
       {"matmul_gflops_bf16", r.matmul_gflops_bf16},
       {"cpu",
-       {{"model", r.cpu.model}, {"flags", r.cpu.Flags()}, {"native_bf16", r.cpu.NativeBf16()}}}};
+       {{"model", r.cpu.model}, {"flags", r.cpu.Flags()}, {"native_bf16", r.cpu.NativeBf16()}}},
+      {"libtorch", LibTorchJson(model::HostLibTorch())}};
   if (r.ttt) {
     j["ttt_step_seconds"] = r.ttt->test3r.total();
     j["naive_ttt_step_seconds"] = r.ttt->official.total();
@@ -272,6 +290,7 @@ std::string FormatNetworkBench(const NetworkBenchReport& r, const model::ModelCo
   s << "model: " << config.Summary() << "\n"
     << "cpu: " << r.cpu.model << " (" << r.cpu.Flags() << "), device " << r.device << ", threads "
     << r.threads << "\n"
+    << model::DescribeLibTorch() << "\n"
     << std::fixed << std::setprecision(1) << "matmul 1024^3: fp32 " << r.matmul_gflops_fp32
     << " GFLOP/s, bf16 " << r.matmul_gflops_bf16 << " GFLOP/s"
     << (r.cpu.avx512f ? "" : " (bf16 operands, float32 products: no AVX-512)") << "\n"

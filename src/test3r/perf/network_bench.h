@@ -18,6 +18,8 @@ namespace test3r::perf {
 
 struct PairStages {
   double encoder = 0, decoder = 0, heads = 0;  // seconds (encoder: both images, one batch)
+  // Within encoder + decoder: the attention products of one more encode + decode.
+  double attention = 0, attention_gflop = 0;
   double total() const { return encoder + decoder + heads; }
 };
 
