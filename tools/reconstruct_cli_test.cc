@@ -198,6 +198,35 @@ TEST_F(ReconstructCli, NeverOverwritesAnInput) {
   EXPECT_EQ(test3r::ReadFile(dir_ + "/model/model.safetensors"), weights);
 }
 
+// --overwrite never replaces an input that sits inside OUT at an output's path, never deletes
+// through a symlinked folder that a forged record names, and ignores an entry with a NUL.
+TEST_F(ReconstructCli, OverwriteSparesInputsInsideOutAndFilesBehindLinks) {
+  const std::string out = dir_ + "/o";
+  ASSERT_EQ(RunCli(Base() + Images() + " --niter 2 --no-viewer --out " + out).rc, 0);
+  ASSERT_TRUE(fs::exists(out + "/depth/000.png"));
+  // The user puts a photo where the run writes a depth map, and gives it as an input.
+  fs::copy_file(dir_ + "/img/v1.png", out + "/depth/000.png", fs::copy_options::overwrite_existing);
+  const std::string photo = test3r::ReadFile(out + "/depth/000.png");
+  ExpectOneLineError(RunCli(Base() + out + "/depth/000.png " + dir_ + "/img/v0.png --niter 2 " +
+                            "--no-viewer --overwrite --out " + out),
+                     "depth/000.png");
+  EXPECT_EQ(test3r::ReadFile(out + "/depth/000.png"), photo);
+
+  // A forged record: a file behind a symlinked folder, and a user's file under a NUL spelling.
+  fs::create_directories(dir_ + "/victims");
+  test3r::WriteFileAtomic(dir_ + "/victims/v.txt", "not the run's");
+  fs::create_directory_symlink(dir_ + "/victims", out + "/linkdir");
+  test3r::WriteFileAtomic(out + "/notes.txt", "the user's");
+  nlohmann::json record = test3r::io::ReadJsonFile(out + "/.test3r-outputs.json");
+  record["files"].push_back("linkdir/v.txt");
+  record["files"].push_back(std::string("notes.txt\0x", 11));
+  test3r::WriteFileAtomic(out + "/.test3r-outputs.json", record.dump());
+  ASSERT_EQ(RunCli(Base() + Images() + " --niter 2 --no-viewer --overwrite --out " + out).rc, 0);
+  EXPECT_TRUE(fs::exists(dir_ + "/victims/v.txt"));
+  EXPECT_TRUE(fs::exists(out + "/notes.txt"));
+  EXPECT_TRUE(fs::exists(out + "/scene.npz"));
+}
+
 TEST_F(ReconstructCli, TestTimeTrainingSavesPromptsThatLoadBack) {
   const std::string prompts = dir_ + "/prompts.safetensors";
   const std::string ttt = " --ttt --ttt-epochs 1 --ttt-lr 1e-4 --prompt-length 4 --max-triplets 4 ";
