@@ -41,6 +41,26 @@ endif()
 
 find_package(Torch REQUIRED)
 set(CMAKE_CXX_FLAGS "${CMAKE_CXX_FLAGS} ${TORCH_CXX_FLAGS}")
+# LibTorch 2.x's config adds cxx_std_20 to its targets' requirements; 1.13 builds as C++17.
+message(STATUS "test3r: LibTorch ${Torch_VERSION} (${TORCH_LIBRARY})")
+if(Torch_VERSION VERSION_GREATER_EQUAL 2 AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU"
+   AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 in C++20 mode reports impossible memcpy bounds inside std::string's constexpr operator+
+  # ("text" + std::string; GCC bug 105651), as the three warnings below. The C++17 build of LibTorch
+  # 1.13 keeps them on, so real overflows are still reported there.
+  list(APPEND TEST3R_WARNINGS -Wno-stringop-overflow -Wno-array-bounds -Wno-restrict)
+endif()
+# scripts/setup.sh --libtorch pip: a second LibTorch on a machine that also has Debian's must not
+# be mixed with it (find_library prefers system folders).
+set(TEST3R_EXPECT_TORCH_DIR "" CACHE PATH "LibTorch's libraries must come from this folder")
+if(TEST3R_EXPECT_TORCH_DIR)
+  foreach(lib IN ITEMS TORCH_LIBRARY c10_LIBRARY)
+    string(FIND "${${lib}}" "${TEST3R_EXPECT_TORCH_DIR}/" at)
+    if(NOT at EQUAL 0)
+      message(FATAL_ERROR "${lib} is ${${lib}}, not under ${TEST3R_EXPECT_TORCH_DIR}")
+    endif()
+  endforeach()
+endif()
 if(NOT TEST3R_CORE_ONLY)
   include(cmake/Python.cmake)  # TEST3R_PYTHON; before the libraries (position-independent code)
 endif()
@@ -85,7 +105,8 @@ if(NOT TEST3R_CORE_ONLY)
                         CLI11::CLI11)
   target_compile_options(test3r_cli PRIVATE ${TEST3R_WARNINGS})
   target_compile_definitions(test3r_cli PRIVATE
-    TEST3R_DEFAULT_MODEL_DIR="${PROJECT_SOURCE_DIR}/models/test3r_small")
+    TEST3R_DEFAULT_MODEL_DIR="${PROJECT_SOURCE_DIR}/models/test3r_small"
+    TEST3R_VERSION="${PROJECT_VERSION}")
   target_precompile_headers(test3r_cli REUSE_FROM test3r_util)
   if(TEST3R_BUILD_TESTS)
     # End-to-end suites that drive the real binary (tools/*_test.cc, helpers in cli_testing.cc);
@@ -104,7 +125,7 @@ if(NOT TEST3R_CORE_ONLY)
 endif()
 
 # ---- the Python module: python/ calls the same library APIs as the CLI ----
-if(TEST3R_PYTHON)
+if(TEST3R_PYTHON AND NOT TEST3R_CORE_ONLY)  # the option stays cached when a tree turns core-only
   test3r_python_module()
 endif()
 

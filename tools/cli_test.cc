@@ -130,13 +130,30 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
   for (const char* key :
        {"pair_seconds", "ttt_step_seconds", "naive_ttt_step_seconds", "matmul_gflops_fp32",
         "matmul_gflops_bf16", "pair_peak_rss_mb", "ttt_peak_rss_mb", "ttt_fast_step_seconds",
-        "ttt_fast_peak_rss_mb", "naive_ttt_peak_rss_mb"}) {
+        "ttt_fast_peak_rss_mb", "naive_ttt_peak_rss_mb", "attention_seconds", "attention_gflop"}) {
     ASSERT_TRUE(j.contains(key)) << key;
     EXPECT_GT(j.at(key).get<double>(), 0) << key;
   }
   EXPECT_EQ(j.at("dtype"), "fp32");
   EXPECT_FALSE(j.at("cpu").at("model").get<std::string>().empty());
   EXPECT_TRUE(j.at("cpu").contains("flags"));
+  // The LibTorch the numbers were measured on: the version this binary was compiled against.
+  const std::string version = std::to_string(TORCH_VERSION_MAJOR) + "." +
+                              std::to_string(TORCH_VERSION_MINOR) + ".";
+  EXPECT_EQ(j.at("libtorch").at("version").get<std::string>().rfind(version, 0), 0u) << j;
+  EXPECT_NE(j.at("libtorch").at("blas"), "unknown") << j;
+}
+
+TEST(Cli, VersionNamesTheLibTorchAndItsBlas) {
+  TEST3R_REQUIRE_CLI();
+  const CliResult r = RunCli("--version");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("test3r ", 0), 0u) << r.out;
+  EXPECT_NE(r.out.find("LibTorch " + std::to_string(TORCH_VERSION_MAJOR) + "." +
+                       std::to_string(TORCH_VERSION_MINOR) + "."),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("(BLAS "), std::string::npos) << r.out;
 }
 
 // --dtype auto (the default of inference, Test3R and alignment commands) picks bf16 only where

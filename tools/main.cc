@@ -8,6 +8,7 @@
 
 #include "commands.h"
 #include "runtime_flags.h"
+#include "test3r/model/runtime.h"
 #include "test3r/util/error.h"
 #include "test3r/util/threads.h"
 
@@ -16,6 +17,9 @@ int main(int argc, char** argv) {
   CLI::App app{
       "test3r: dense 3D reconstruction from unposed photos (DUSt3R) with test-time prompt tuning "
       "(Test3R)"};
+  app.set_version_flag("--version", [] {
+    return std::string("test3r ") + TEST3R_VERSION + "\n" + test3r::model::DescribeLibTorch();
+  });
   app.require_subcommand(1);
   test3r::cli::RegisterCommands(app);
   try {

@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <regex>
 #include <thread>
 
 #include "test3r/model/weights.h"
@@ -10,6 +11,31 @@
 #include "test3r/util/error.h"
 
 namespace test3r::model {
+
+LibTorchInfo HostLibTorch() {
+  const std::string config = at::show_config();
+  auto find = [&config](const char* pattern, const std::string& otherwise) {
+    std::smatch m;
+    return std::regex_search(config, m, std::regex(pattern)) ? m[1].str() : otherwise;
+  };
+  LibTorchInfo info;
+  info.version = find(R"(TORCH_VERSION=([0-9][^, \n]*))",
+                      std::to_string(TORCH_VERSION_MAJOR) + "." +
+                          std::to_string(TORCH_VERSION_MINOR) + "." +
+                          std::to_string(TORCH_VERSION_PATCH));
+  info.blas = find(R"(BLAS_INFO=([^, \n]+))", "unknown");
+  info.onednn = find(R"((?:MKL-DNN|oneDNN)[^\n]*?(v[0-9][0-9.]*))", "none");
+  info.capability = find(R"(CPU capability usage: ([A-Za-z0-9_]+))", "default");
+  info.cuda = find(R"(USE_CUDA=([A-Za-z0-9]+))", "OFF") != "OFF" &&
+              find(R"(USE_CUDA=([A-Za-z0-9]+))", "0") != "0";
+  return info;
+}
+
+std::string DescribeLibTorch() {
+  const LibTorchInfo t = HostLibTorch();
+  return "LibTorch " + t.version + " (BLAS " + t.blas + ", oneDNN " + t.onednn + ", CPU kernels " +
+         t.capability + (t.cuda ? ", CUDA build" : ", CPU-only build") + ")";
+}
 
 c10::Device ResolveDevice(const RuntimeOptions& o) {
   if (o.device == "cpu") return c10::Device(c10::kCPU);

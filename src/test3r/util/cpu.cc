@@ -11,7 +11,9 @@ std::string CpuInfo::Flags() const {
                                       {avx512f, "avx512f"},
                                       {avx512_bf16, "avx512_bf16"},
                                       {amx_bf16, "amx_bf16"}}) {
-    if (present) out += (out.empty() ? "" : " ") + std::string(name);
+    if (!present) continue;
+    if (!out.empty()) out += ' ';
+    out += name;
   }
   return out.empty() ? "none" : out;
 }
