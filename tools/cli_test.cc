@@ -138,8 +138,8 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
   EXPECT_FALSE(j.at("cpu").at("model").get<std::string>().empty());
   EXPECT_TRUE(j.at("cpu").contains("flags"));
   // The LibTorch the numbers were measured on: the version this binary was compiled against.
-  const std::string version = std::to_string(TORCH_VERSION_MAJOR) + "." +
-                              std::to_string(TORCH_VERSION_MINOR) + ".";
+  const std::string version =
+      std::to_string(TORCH_VERSION_MAJOR) + "." + std::to_string(TORCH_VERSION_MINOR) + ".";
   EXPECT_EQ(j.at("libtorch").at("version").get<std::string>().rfind(version, 0), 0u) << j;
   EXPECT_NE(j.at("libtorch").at("blas"), "unknown") << j;
 }

@@ -16,8 +16,8 @@ struct TrainArgs {
   train::TrainOptions options;
   std::string data;
   std::string dataset = "synthetic";
-  std::string config;  // a fresh model of this architecture
-  std::string init;    // or start from these weights (fine-tuning)
+  std::string config;      // a fresh model of this architecture
+  std::string init;        // or start from these weights (fine-tuning)
   std::string pretrained;  // with --config: the matching tensors of these weights (e.g. a backbone)
   uint64_t init_seed = 0;
   int size = 0;  // 0: the dataset images' width

@@ -98,10 +98,10 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
     r = Cli("train --data " + dir + "/data --config " + dir + "/tiny.json --out " + copy +
             " --steps 8 --resume");
     EXPECT_NE(r.rc, 0) << damage;
-    EXPECT_NE(r.err.find(checkpoint + (std::string(damage) == "state"
-                                           ? "/trainer_state.json: step"
-                                           : "/optimizer.pt: not a complete")),
-              std::string::npos)
+    EXPECT_NE(
+        r.err.find(checkpoint + (std::string(damage) == "state" ? "/trainer_state.json: step"
+                                                                : "/optimizer.pt: not a complete")),
+        std::string::npos)
         << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }

@@ -19,15 +19,15 @@ LibTorchInfo HostLibTorch() {
     return std::regex_search(config, m, std::regex(pattern)) ? m[1].str() : otherwise;
   };
   LibTorchInfo info;
-  info.version = find(R"(TORCH_VERSION=([0-9][^, \n]*))",
-                      std::to_string(TORCH_VERSION_MAJOR) + "." +
-                          std::to_string(TORCH_VERSION_MINOR) + "." +
-                          std::to_string(TORCH_VERSION_PATCH));
+  info.version =
+      find(R"(TORCH_VERSION=([0-9][^, \n]*))", std::to_string(TORCH_VERSION_MAJOR) + "." +
+                                                   std::to_string(TORCH_VERSION_MINOR) + "." +
+                                                   std::to_string(TORCH_VERSION_PATCH));
   info.blas = find(R"(BLAS_INFO=([^, \n]+))", "unknown");
   info.onednn = find(R"((?:MKL-DNN|oneDNN)[^\n]*?(v[0-9][0-9.]*))", "none");
   info.capability = find(R"(CPU capability usage: ([A-Za-z0-9_]+))", "default");
-  info.cuda = find(R"(USE_CUDA=([A-Za-z0-9]+))", "OFF") != "OFF" &&
-              find(R"(USE_CUDA=([A-Za-z0-9]+))", "0") != "0";
+  const std::string cuda = find(R"(USE_CUDA=([A-Za-z0-9]+))", "OFF");
+  info.cuda = cuda != "OFF" && cuda != "0";
   return info;
 }
 

@@ -46,11 +46,11 @@ void ApplyThreads(const RuntimeOptions& options);
 
 // The LibTorch this binary runs on, from its own build record (at::show_config()).
 struct LibTorchInfo {
-  std::string version;      // "2.16.0": the library's TORCH_VERSION (the headers' when absent)
-  std::string blas;         // BLAS_INFO: "open" (OpenBLAS), "mkl", ...
-  std::string onednn;       // "v3.14.1", or "none"
-  std::string capability;   // the CPU kernels it dispatches to: "AVX2", "AVX512", ...
-  bool cuda = false;        // built with CUDA (a GPU may still be absent)
+  std::string version;     // "2.16.0": the library's TORCH_VERSION (the headers' when absent)
+  std::string blas;        // BLAS_INFO: "open" (OpenBLAS), "mkl", ...
+  std::string onednn;      // "v3.14.1", or "none"
+  std::string capability;  // the CPU kernels it dispatches to: "AVX2", "AVX512", ...
+  bool cuda = false;       // built with CUDA (a GPU may still be absent)
 };
 LibTorchInfo HostLibTorch();
 // "LibTorch 2.16.0 (BLAS mkl, oneDNN v3.14.1, CPU kernels AVX2, CUDA build)": what --version and

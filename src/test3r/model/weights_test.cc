@@ -56,8 +56,7 @@ TEST(LoadMatchingWeights, CopiesTheBackboneAndKeepsTheNewHead) {
     LoadMatchingWeights(other, dir);
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("model.safetensors: no tensor matches"),
-              std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("model.safetensors: no tensor matches"), std::string::npos)
         << e.what();
   }
 }

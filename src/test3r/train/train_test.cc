@@ -134,8 +134,8 @@ TEST(Train, TwentyStepsLowerTheLossAndResumeContinues) {
   EXPECT_LT(last, first) << "mean loss of steps 1-5 " << first / 5 << ", of 16-20 " << last / 5;
   for (const char* f : {"model.safetensors", "config.json", "loss.csv", "loss.png",
                         "checkpoint-00000020/model.safetensors", "checkpoint-00000020/config.json",
-                        "checkpoint-00000020/optimizer.pt", "checkpoint-00000020/trainer_state.json",
-                        "checkpoint-00000020/loss.csv"}) {
+                        "checkpoint-00000020/optimizer.pt",
+                        "checkpoint-00000020/trainer_state.json", "checkpoint-00000020/loss.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(o.out_dir) / f)) << f;
   }
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "checkpoint-00000010"))

@@ -1,12 +1,11 @@
 #include "test3r/train/trainer.h"
 
 #include <torch/torch.h>
-
 #include <unistd.h>
 
 #include <chrono>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>

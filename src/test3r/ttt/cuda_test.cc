@@ -15,11 +15,11 @@
 namespace test3r::ttt {
 namespace {
 
-#define TEST3R_REQUIRE_CUDA()                                                          \
-  do {                                                                                 \
-    if (!torch::cuda::is_available())                                                  \
-      GTEST_SKIP() << "no CUDA device (torch::cuda::is_available() is false; "         \
-                   << model::DescribeLibTorch() << ")";                                \
+#define TEST3R_REQUIRE_CUDA()                                                  \
+  do {                                                                         \
+    if (!torch::cuda::is_available())                                          \
+      GTEST_SKIP() << "no CUDA device (torch::cuda::is_available() is false; " \
+                   << model::DescribeLibTorch() << ")";                        \
   } while (0)
 
 model::Dust3r ModelOn(const std::string& device, const std::string& head) {
@@ -41,7 +41,8 @@ TEST(Cuda, PairMatchesTheCpu) {
   for (const char* head : {"linear", "dpt"}) {
     model::Dust3r cpu = ModelOn("cpu", head), gpu = ModelOn("cuda", head);
     torch::NoGradGuard no_grad;
-    const at::Tensor a = torch::rand({1, 3, 64, 96}) * 2 - 1, b = torch::rand({1, 3, 64, 96}) * 2 - 1;
+    const at::Tensor a = torch::rand({1, 3, 64, 96}) * 2 - 1,
+                     b = torch::rand({1, 3, 64, 96}) * 2 - 1;
     const model::PairOutput on_cpu = cpu->forward(a, b);
     const model::PairOutput on_gpu = gpu->forward(a.cuda(), b.cuda());
     EXPECT_TRUE(on_gpu.view1.pts3d.is_cuda());
