@@ -126,11 +126,12 @@ void SaveCheckpoint(model::Dust3r& model, torch::optim::AdamW& optimizer, int st
                           {"steps", o.steps}, {"batch", o.batch},
                           {"lr", o.lr},       {"seed", o.seed}};
   WriteFileAtomic((staging / kStateFile).string(), state.dump(2) + "\n");
-  WriteFileAtomic((staging / kLossCsv).string(), LossCsv(log));
+  const std::string loss_csv = LossCsv(log);
+  WriteFileAtomic((staging / kLossCsv).string(), loss_csv);
   // What `--weights OUT` loads, written before the checkpoint is committed, so that a committed
   // checkpoint always has them beside it (a kill before the commit replays the same steps).
   model::SaveModel(model, o.out_dir, half);
-  WriteFileAtomic((out / kLossCsv).string(), LossCsv(log));
+  WriteFileAtomic((out / kLossCsv).string(), loss_csv);
   WriteFileAtomic((out / "loss.png").string(), PlotLossPng(log));
   fs::rename(staging, out / name, ec);  // the commit point
   if (ec) Fail("cannot write checkpoint ", (out / name).string(), ": ", ec.message());
