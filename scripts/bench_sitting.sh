@@ -16,16 +16,27 @@ if [ -n "${PAUSE_PID:-}" ]; then
   trap 'kill -CONT "$PAUSE_PID"' EXIT
 fi
 CONFIG=configs/dust3r_vitl_512_dpt.json
-t3r() { build/test3r bench --random-init $CONFIG --dtype fp32 --threads 2 --iters 1 --json "$@"; }
+# test3r on each LibTorch build that has the CLI: build/ (Debian 1.13) and the full 2.x tree
+# (scripts/setup.sh --libtorch pip --all build-torch2-full; CI's build-torch2 is the core only).
+T3R_TREES=${T3R_TREES:-build build-torch2-full}
+t3r() {  # TREE ARGS...
+  local tree=$1; shift
+  "$tree/test3r" bench --random-init $CONFIG --dtype fp32 --threads 2 --iters 1 --json "$@"
+}
+label() { "$1/test3r" --version | grep -o 'LibTorch [0-9]*\.[0-9]*' | tr -d 'LibTorch '; }
 grep -m1 "model name" /proc/cpuinfo | tee "$OUT/cpu.txt"
-build/test3r --version | tee -a "$OUT/cpu.txt"
+for tree in $T3R_TREES; do [ -x "$tree/test3r" ] && "$tree/test3r" --version | tee -a "$OUT/cpu.txt"; done
 # 224: pair and Test3R step; 512x384: pair.
 /usr/bin/python3 "$BENCH" --sizes 224 > "$OUT/upstream_1.13_224.jsonl"
 .venv-torch/bin/python "$BENCH" --sizes 224 > "$OUT/upstream_2.x_224.jsonl"
-t3r --size 224 --ttt > "$OUT/test3r_1.13_224.json"
+for tree in $T3R_TREES; do
+  [ -x "$tree/test3r" ] && t3r "$tree" --size 224 --ttt > "$OUT/test3r_$(label "$tree")_224.json"
+done
 /usr/bin/python3 "$BENCH" --sizes 512 --no-ttt > "$OUT/upstream_1.13_512.jsonl"
 .venv-torch/bin/python "$BENCH" --sizes 512 --no-ttt > "$OUT/upstream_2.x_512.jsonl"
-t3r --size 512 > "$OUT/test3r_1.13_512.json"
+for tree in $T3R_TREES; do
+  [ -x "$tree/test3r" ] && t3r "$tree" --size 512 > "$OUT/test3r_$(label "$tree")_512.json"
+done
 # The network's stages and attention alone on both builds (Google Benchmark, the same code).
 for tree in build build-torch2; do
   [ -x "$tree/test3r_bench" ] || continue

@@ -1,7 +1,11 @@
 #include "test3r/align/scene_graph.h"
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <limits>
+#include <numeric>
+#include <set>
 
 #include "test3r/util/error.h"
 
@@ -129,13 +133,73 @@ bool StartsWith(const std::string& s, const std::string& prefix) {
 
 int PyMod(int a, int n) { return ((a % n) + n) % n; }
 
-}  // namespace
+std::vector<std::string> SplitUnion(const std::string& scene_graph) {
+  std::vector<std::string> parts;
+  size_t begin = 0;
+  while (true) {
+    const size_t plus = scene_graph.find('+', begin);
+    parts.push_back(scene_graph.substr(begin, plus == std::string::npos ? plus : plus - begin));
+    if (plus == std::string::npos) return parts;
+    begin = plus + 1;
+  }
+}
 
-std::vector<Edge> MakePairs(int n, const std::string& scene_graph, bool symmetrize,
-                            const std::string& prefilter) {
-  if (n < 2) Fail("scene graph: need at least 2 images, got ", n);
-  if (n > kMaxSceneImages)
-    Fail("scene graph: ", n, " images, at most ", kMaxSceneImages, " in one scene");
+// K nearest neighbours of every image by similarity (ties to the lower index), then the edges of
+// the maximum spanning tree (Prim's, dense: N <= kMaxSceneImages) that the neighbours lack.
+std::vector<Edge> RetrievalPairs(int n, const std::string& scene_graph,
+                                 const ImageSimilarity* similarity) {
+  if (similarity == nullptr)
+    Fail("scene graph '", scene_graph, "' needs the images' similarities (encoder descriptors)");
+  if (similarity->num_images != n ||
+      similarity->values.size() != static_cast<size_t>(n) * static_cast<size_t>(n))
+    Fail("scene graph '", scene_graph, "': similarities of ", similarity->num_images,
+         " images for ", n);
+  int k = 4;
+  if (scene_graph != "retrieval") {
+    const std::string field = scene_graph.substr(std::string("retrieval-").size());
+    char* stop = nullptr;
+    const long value = std::strtol(field.c_str(), &stop, 10);
+    if (scene_graph.compare(0, 10, "retrieval-") != 0 || field.empty() || *stop != '\0' ||
+        value < 1)
+      Fail("scene graph '", scene_graph, "': expected retrieval or retrieval-K with K >= 1");
+    k = static_cast<int>(std::min<long>(value, n - 1));
+  }
+  std::set<Edge> seen;
+  std::vector<Edge> pairs;
+  auto add = [&](int i, int j) {
+    const Edge key{std::min(i, j), std::max(i, j)};
+    if (seen.insert(key).second) pairs.push_back(key);
+  };
+  std::vector<int> order;
+  for (int i = 0; i < n; ++i) {
+    order.resize(n);
+    std::iota(order.begin(), order.end(), 0);
+    order.erase(order.begin() + i);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int a, int b) { return (*similarity)(i, a) > (*similarity)(i, b); });
+    for (int r = 0; r < k; ++r) add(i, order[r]);
+  }
+  std::vector<bool> in_tree(n, false);
+  std::vector<float> best(n, -std::numeric_limits<float>::infinity());
+  std::vector<int> parent(n, -1);
+  best[0] = std::numeric_limits<float>::infinity();
+  for (int step = 0; step < n; ++step) {
+    int next = -1;
+    for (int v = 0; v < n; ++v)
+      if (!in_tree[v] && (next < 0 || best[v] > best[next])) next = v;
+    in_tree[next] = true;
+    if (parent[next] >= 0) add(parent[next], next);
+    for (int v = 0; v < n; ++v) {
+      if (!in_tree[v] && (*similarity)(next, v) > best[v]) {
+        best[v] = (*similarity)(next, v);
+        parent[v] = next;
+      }
+    }
+  }
+  return pairs;
+}
+
+std::vector<Edge> UpstreamPairs(int n, const std::string& scene_graph) {
   std::vector<Edge> pairs;
   if (scene_graph == "complete") {
     for (int i = 0; i < n; ++i)
@@ -183,7 +247,82 @@ std::vector<Edge> MakePairs(int n, const std::string& scene_graph, bool symmetri
       if (j != ref) pairs.emplace_back(ref, j);
   } else {
     Fail("unknown scene graph '", scene_graph,
-         "' (expected complete, swin[-K][-noncyclic], logwin[-K][-noncyclic] or oneref[-I])");
+         "' (expected complete, swin[-K][-noncyclic], logwin[-K][-noncyclic], oneref[-I], "
+         "retrieval[-K], auto, or a union A+B)");
+  }
+  return pairs;
+}
+
+}  // namespace
+
+std::string ResolveSceneGraph(const std::string& scene_graph, int num_images) {
+  if (scene_graph != "auto") return scene_graph;
+  return num_images <= kAutoCompleteMaxImages ? "complete" : kAutoSparseGraph;
+}
+
+bool NeedsSimilarity(const std::string& scene_graph) {
+  for (const std::string& part : SplitUnion(scene_graph))
+    if (StartsWith(part, "retrieval")) return true;
+  return false;
+}
+
+std::vector<std::vector<int>> Neighbours(int n, const std::vector<Edge>& edges) {
+  std::vector<std::set<int>> sets(static_cast<size_t>(std::max(n, 0)));
+  for (const Edge& e : edges) {
+    if (e.first < 0 || e.second < 0 || e.first >= n || e.second >= n)
+      Fail("scene graph: edge (", e.first, ", ", e.second, ") outside ", n, " images");
+    if (e.first == e.second) continue;
+    sets[e.first].insert(e.second);
+    sets[e.second].insert(e.first);
+  }
+  std::vector<std::vector<int>> out;
+  for (const auto& s : sets) out.emplace_back(s.begin(), s.end());
+  return out;
+}
+
+bool IsConnected(int n, const std::vector<Edge>& edges) {
+  if (n <= 1) return true;
+  const std::vector<std::vector<int>> adjacent = Neighbours(n, edges);
+  std::vector<bool> reached(n, false);
+  std::vector<int> stack{0};
+  reached[0] = true;
+  int count = 1;
+  while (!stack.empty()) {
+    const int v = stack.back();
+    stack.pop_back();
+    for (int w : adjacent[v]) {
+      if (!reached[w]) {
+        reached[w] = true;
+        ++count;
+        stack.push_back(w);
+      }
+    }
+  }
+  return count == n;
+}
+
+std::vector<Edge> MakePairs(int n, const std::string& scene_graph_in, bool symmetrize,
+                            const std::string& prefilter, const ImageSimilarity* similarity) {
+  if (n < 2) Fail("scene graph: need at least 2 images, got ", n);
+  if (n > kMaxSceneImages)
+    Fail("scene graph: ", n, " images, at most ", kMaxSceneImages, " in one scene");
+  const std::string scene_graph = ResolveSceneGraph(scene_graph_in, n);
+  std::vector<Edge> pairs;
+  const std::vector<std::string> parts = SplitUnion(scene_graph);
+  if (parts.size() == 1 && !StartsWith(scene_graph, "retrieval")) {
+    pairs = UpstreamPairs(n, scene_graph);  // upstream's order, bit for bit
+  } else {
+    std::set<Edge> seen;
+    for (const std::string& part : parts) {
+      if (part.empty() || part == "auto")
+        Fail("scene graph '", scene_graph, "': bad part '", part, "'");
+      const std::vector<Edge> edges = StartsWith(part, "retrieval")
+                                          ? RetrievalPairs(n, part, similarity)
+                                          : UpstreamPairs(n, part);
+      for (const Edge& e : edges)
+        if (seen.insert({std::min(e.first, e.second), std::max(e.first, e.second)}).second)
+          pairs.push_back(e);
+    }
   }
   if (symmetrize) {
     const size_t count = pairs.size();

@@ -110,11 +110,9 @@ model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const 
   return out;
 }
 
-align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tensor>& images,
-                                  const std::vector<align::Edge>& edges,
-                                  const InferenceOptions& options, InferenceStats* stats,
-                                  const InferenceProgress& progress) {
-  CheckInputs(images, edges, options);
+std::vector<model::Encoded> EncodeImages(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                                         const InferenceOptions& options, InferenceStats* stats) {
+  CheckInputs(images, {}, options);
   if (options.tune_malloc) TuneMallocForTensorLoops();
   torch::NoGradGuard no_grad;
   const c10::Device device = model::ModelDevice(net);
@@ -122,8 +120,8 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   InferenceStats& st = stats ? *stats : local;
   const int n = static_cast<int>(images.size());
 
-  // Encoder: which images actually need encoding (a duplicated image shares its storage), grouped
-  // by size so that each group runs as one batch (bounded by 2 x batch_size images).
+  // Which images actually need encoding (a duplicated image shares its storage), grouped by size
+  // so that each group runs as one batch (bounded by 2 x batch_size images).
   auto start = Clock::now();
   std::vector<int> source(n);
   std::map<std::pair<int64_t, int64_t>, std::vector<int>> groups;
@@ -159,18 +157,38 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
   for (int i = 0; i < n; ++i) cache[i] = cache[source[i]];
   Sync(device);
   st.encoder_seconds += Since(start);
+  return cache;
+}
+
+align::PairPredictions DecodePairs(model::Dust3r& net, const std::vector<model::Encoded>& encoded,
+                                   const std::vector<align::Edge>& edges,
+                                   const InferenceOptions& options, InferenceStats* stats,
+                                   const InferenceProgress& progress) {
+  if (options.batch_size < 1)
+    FailOption("inference.batch_size", options.batch_size, "must be >= 1");
+  const int n = static_cast<int>(encoded.size());
+  for (const auto& [i, j] : edges)
+    if (i < 0 || j < 0 || i >= n || j >= n || i == j)
+      Fail("inference: bad pair (", i, ", ", j, ") for ", n, " images");
+  torch::NoGradGuard no_grad;
+  const c10::Device device = model::ModelDevice(net);
+  InferenceStats local;
+  InferenceStats& st = stats ? *stats : local;
+  bool same_size = true;
+  for (const model::Encoded& e : encoded)
+    same_size = same_size && e.height == encoded[0].height && e.width == encoded[0].width;
 
   // Decoder and heads per batch of pairs.
-  start = Clock::now();
+  auto start = Clock::now();
   align::PairPredictions out;
   out.edges = edges;
   const int total = static_cast<int>(edges.size());
-  const int batch = AllSameShape(images) ? options.batch_size : 1;
+  const int batch = same_size ? options.batch_size : 1;
   for (int s = 0; s < total; s += batch) {
     std::vector<model::Encoded> parts1, parts2;
     for (int e = s; e < std::min(total, s + batch); ++e) {
-      parts1.push_back(cache[edges[e].first]);
-      parts2.push_back(cache[edges[e].second]);
+      parts1.push_back(encoded[edges[e].first]);
+      parts2.push_back(encoded[edges[e].second]);
     }
     const model::Encoded e1 = model::Encoded::Cat(parts1), e2 = model::Encoded::Cat(parts2);
     const model::Decoded d = net->decode(e1, e2);
@@ -191,6 +209,37 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
     CheckFiniteOutput(out.pts3d_i[e], out.conf_i[e], pair + " first image");
     CheckFiniteOutput(out.pts3d_j[e], out.conf_j[e], pair + " second image");
   }
+  return out;
+}
+
+align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                                  const std::vector<align::Edge>& edges,
+                                  const InferenceOptions& options, InferenceStats* stats,
+                                  const InferenceProgress& progress) {
+  CheckInputs(images, edges, options);
+  InferenceStats local;
+  InferenceStats& st = stats ? *stats : local;
+  const std::vector<model::Encoded> encoded = EncodeImages(net, images, options, &st);
+  return DecodePairs(net, encoded, edges, options, &st, progress);
+}
+
+align::ImageSimilarity ImageSimilarities(const std::vector<model::Encoded>& encoded) {
+  torch::NoGradGuard no_grad;
+  const int n = static_cast<int>(encoded.size());
+  std::vector<at::Tensor> rows;
+  for (const model::Encoded& e : encoded) {
+    // Mean of the token directions: each token counts alike, whatever its norm.
+    const at::Tensor tokens = e.tokens.to(torch::kFloat32).reshape({-1, e.tokens.size(-1)});
+    rows.push_back(torch::nn::functional::normalize(
+        torch::nn::functional::normalize(tokens,
+                                         torch::nn::functional::NormalizeFuncOptions().dim(1))
+            .mean(0, /*keepdim=*/true),
+        torch::nn::functional::NormalizeFuncOptions().dim(1)));
+  }
+  const at::Tensor d = torch::cat(rows).cpu();
+  const at::Tensor sim = torch::mm(d, d.t()).contiguous();
+  align::ImageSimilarity out{
+      n, std::vector<float>(sim.data_ptr<float>(), sim.data_ptr<float>() + sim.numel())};
   return out;
 }
 

@@ -57,6 +57,22 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
                                   InferenceStats* stats = nullptr,
                                   const InferenceProgress& progress = {});
 
+// The two passes of InferPairs, for a caller that needs the encodings in between (the retrieval
+// graph is made from them): every distinct image encoded once (a duplicated image shares its
+// encoding), then the decoder and heads over `edges`, which index `encoded`.
+std::vector<model::Encoded> EncodeImages(model::Dust3r& net, const std::vector<at::Tensor>& images,
+                                         const InferenceOptions& options = {},
+                                         InferenceStats* stats = nullptr);
+align::PairPredictions DecodePairs(model::Dust3r& net, const std::vector<model::Encoded>& encoded,
+                                   const std::vector<align::Edge>& edges,
+                                   const InferenceOptions& options = {},
+                                   InferenceStats* stats = nullptr,
+                                   const InferenceProgress& progress = {});
+
+// The retrieval graphs' image similarities: a global descriptor per image, the normalised mean of
+// its unit-length encoder tokens (no extra model, no extra pass), and their cosines.
+align::ImageSimilarity ImageSimilarities(const std::vector<model::Encoded>& encoded);
+
 // The same predictions the way upstream computes them: the whole network per batch of pairs, so
 // both images of every pair are encoded again (2 x pairs encoder images). For the benchmark and
 // for tests of the cache.

@@ -192,13 +192,65 @@ TEST(Prompts, FileRoundTripAndValidation) {
   std::filesystem::remove_all(dir);
 }
 
+TripletOptions PaperRule(bool distinct_sources, uint64_t seed) {
+  TripletOptions o;
+  o.distinct_sources = distinct_sources;
+  o.seed = seed;
+  return o;
+}
+
 TEST(Triplets, AllOrderedTripletsCappedAndSeeded) {
   EXPECT_EQ(MakeTriplets(4, {}).size(), 64u);
-  EXPECT_EQ(MakeTriplets(4, {165, true, 0}).size(), 48u);
-  auto a = MakeTriplets(7, {165, false, 5}), b = MakeTriplets(7, {165, false, 5});
+  EXPECT_EQ(MakeTriplets(4, PaperRule(true, 0)).size(), 48u);
+  auto a = MakeTriplets(7, PaperRule(false, 5)), b = MakeTriplets(7, PaperRule(false, 5));
   ASSERT_EQ(a.size(), 165u);
   for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].src2, b[i].src2);
-  for (const auto& t : MakeTriplets(3, {165, true, 0})) EXPECT_NE(t.src1, t.src2);
+  for (const auto& t : MakeTriplets(3, PaperRule(true, 0))) EXPECT_NE(t.src1, t.src2);
+}
+
+TEST(Triplets, FromTheSceneGraphBothSourcesAdjacentAndLinearBudget) {
+  // A sequence graph: each image adjacent to the two before and the two after it.
+  auto window = [](int n) {
+    std::vector<std::vector<int>> adjacent(n);
+    for (int i = 0; i < n; ++i)
+      for (int j = std::max(0, i - 2); j <= std::min(n - 1, i + 2); ++j)
+        if (j != i) adjacent[i].push_back(j);
+    return adjacent;
+  };
+  for (int n : {8, 32, 128}) {
+    TripletOptions o;
+    o.neighbours = window(n);
+    o.max_triplets = 100000;
+    const std::vector<Triplet> t = MakeTriplets(n, o);
+    EXPECT_EQ(t.size(), static_cast<size_t>(o.per_image * n)) << n;  // linear in n
+    std::vector<int> as_ref(n, 0);
+    for (const Triplet& x : t) {
+      EXPECT_LE(std::abs(x.src1 - x.ref), 2);
+      EXPECT_LE(std::abs(x.src2 - x.ref), 2);
+      EXPECT_NE(x.src1, x.src2);
+      EXPECT_NE(x.src1, x.ref);
+      EXPECT_NE(x.src2, x.ref);
+      ++as_ref[x.ref];
+    }
+    // Refs take turns: each has per_image triplets, or all it has (the sequence's two ends, with
+    // two neighbours, have two), and others make up for them by one round at most.
+    for (int r = 0; r < n; ++r) {
+      const int degree = static_cast<int>(o.neighbours[r].size());
+      EXPECT_GE(as_ref[r], std::min(o.per_image, degree * (degree - 1))) << r;
+      EXPECT_LE(as_ref[r], o.per_image + 1) << r;
+    }
+    EXPECT_EQ(MakeTriplets(n, o).size(), t.size());
+    o.max_triplets = 50;  // the hard cap
+    EXPECT_EQ(MakeTriplets(n, o).size(), std::min<size_t>(50, o.per_image * n));
+  }
+  TripletOptions o;
+  o.neighbours = window(6);
+  const std::vector<Triplet> a = MakeTriplets(6, o), b = MakeTriplets(6, o);
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].src1 * 10 + a[i].src2, b[i].src1 * 10 + b[i].src2);
+  o.neighbours = {{1}, {0}};  // no image has two neighbours
+  EXPECT_THROW(MakeTriplets(2, o), Error);
+  o.neighbours = window(6);
+  EXPECT_THROW(MakeTriplets(7, o), Error);  // graph of another scene
 }
 
 // The scale-invariant variant compares shapes: a pointmap and a shrunk copy of it agree, which the

@@ -105,6 +105,7 @@ TuneResult Tune(model::Dust3r& model, const std::vector<at::Tensor>& images, con
   TuneResult result;
   std::vector<Triplet> triplets = MakeTriplets(static_cast<int>(images.size()), o.triplets);
   result.num_triplets = static_cast<int>(triplets.size());
+  result.triplets = triplets;
   if (o.report_consistency) result.consistency_before = MeanConsistency(model, images, triplets);
 
   torch::optim::AdamW optimizer({prompts.tokens}, torch::optim::AdamWOptions(o.lr)

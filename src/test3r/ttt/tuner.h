@@ -75,6 +75,7 @@ struct TuneResult {
   double consistency_before = -1;  // mean |X1 - X2| over the triplet set (if reported)
   double consistency_after = -1;
   int num_triplets = 0;
+  std::vector<Triplet> triplets;  // the set tuned on, in MakeTriplets' order
 };
 
 // (triplets done, total, running loss)
