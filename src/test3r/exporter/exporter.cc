@@ -28,9 +28,10 @@ namespace fs = std::filesystem;
 namespace test3r::exporter {
 namespace {
 // Top-level entries of the folders ExportScene and ExportPair write.
-const std::vector<std::string> kSceneOutputNames = {"scene.npz",   "scene.ply", "scene.glb",
-                                                    "viewer.html", "sparse",    "cameras.json",
-                                                    "depth",       "conf",      "preview"};
+const std::vector<std::string> kSceneOutputNames = {
+    "scene.npz", "scene.ply",    "scene.glb",       "viewer.html",
+    "sparse",    "cameras.json", "transforms.json", internal::kNerfstudioImages,
+    "depth",     "conf",         "preview"};
 const std::vector<std::string> kPairOutputNames = {"pts3d_1.npy", "conf_1.npy", "pts3d_2.npy",
                                                    "conf_2.npy", "preview.ply"};
 
@@ -346,6 +347,18 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
     j["images"] = list;
     WriteFileAtomic(rel("cameras.json"), io::DumpJson(j) + "\n");
   }
+  if (options.transforms_json) {
+    const internal::NerfstudioTransforms t = internal::Transforms(views, out_dir, options.ply);
+    if (!t.images.empty()) MakeDir(out / internal::kNerfstudioImages);
+    for (const auto& [path, index] : t.images) {
+      const View& v = views[index];
+      cv::Mat rgb(v.height, v.width, CV_8UC3, v.rgb.data_ptr<uint8_t>()), bgr;
+      cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+      const std::string file = rel(path);
+      WriteFileAtomic(file, EncodePng(bgr, file));
+    }
+    if (!t.json.is_null()) WriteFileAtomic(rel("transforms.json"), io::DumpJson(t.json) + "\n");
+  }
   folder.Commit(summary.files);
   return summary;
 }
@@ -402,7 +415,7 @@ OptionTable ExportOptionTable(ExportOptions* o) {
               .Range(0, 100000000),
           OptionSpec{"viewer-points", &o->viewer_points,
                      "at most this many points in viewer.html (a uniform subsample above)"}
-              .Range(0, kMaxViewerPoints)};
+              .Range(1, kMaxViewerPoints)};
 }
 
 std::string DescribeExport(const ExportSummary& s, const std::string& out) {
@@ -410,7 +423,8 @@ std::string DescribeExport(const ExportSummary& s, const std::string& out) {
   std::ostringstream text;
   text << "wrote " << s.files.size() << " files to " << out << " (scene.npz, scene.ply " << s.points
        << " points, scene.glb, cameras.json, sparse/0 with " << s.colmap_points
-       << " points, depth/, conf/, preview/" << (page ? ", viewer.html" : "") << ")\n";
+       << " points, transforms.json, depth/, conf/, preview/" << (page ? ", viewer.html" : "")
+       << ")\n";
   if (page) text << "open " << out << "/viewer.html in a browser to see the reconstruction\n";
   return text.str();
 }

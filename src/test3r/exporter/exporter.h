@@ -12,6 +12,9 @@
 //   conf/<i>.npy                 float32 confidence
 //   preview/<i>_depth.png, preview/<i>_conf.png   colour-mapped maps for a quick look
 //   sparse/0/{cameras,images,points3D}.txt       COLMAP text model at the original resolution
+//   transforms.json              nerfstudio's cameras (OpenGL camera axes, OPENCV model) of the
+//                                images it names: nerfstudio_images/<i>.png, the network-size
+//                                pixels, for resized inputs; the input file itself otherwise
 //   viewer.html                  the self-contained browser page (viewer/): every point with its
 //                                confidence, the cameras with their images, the run's numbers
 // <i> is the image index written with three digits (000, 001, ...).
@@ -33,7 +36,8 @@ namespace test3r::exporter {
 inline constexpr size_t kMaxViewerPoints = 10000000;
 
 struct ExportOptions {
-  bool npz = true, ply = true, glb = true, colmap = true, maps = true, cameras_json = true;
+  bool npz = true, ply = true, glb = true, colmap = true, maps = true, cameras_json = true,
+       transforms_json = true;
   int colmap_max_points = 100000;  // masked points written to points3D.txt (evenly subsampled)
   double cam_size = 0;             // frustum depth in scene units in scene.glb; 0 = automatic
   double min_conf_thr = 3;         // recorded in cameras.json (the masks are the scene's)

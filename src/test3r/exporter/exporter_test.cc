@@ -13,6 +13,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "test3r/align/geometry.h"
@@ -58,6 +59,10 @@ std::map<std::string, at::Tensor> ReadNpz(const std::string& path, const std::st
     pos += 30 + name_len + extra + size;
   }
   return out;
+}
+
+std::string RelativeForTest(const std::string& path, const std::string& dir) {
+  return fs::path(path).lexically_relative(fs::weakly_canonical(dir)).generic_string();
 }
 
 std::vector<std::string> DataLines(const std::string& text) {
@@ -125,7 +130,9 @@ TEST_F(Export, WritesEveryFile) {
         "sparse/0/images.txt", "sparse/0/points3D.txt", "depth/000.npy", "depth/002.png",
         "conf/001.npy", "preview/000_depth.png", "preview/002_conf.png", "viewer.html"})
     EXPECT_TRUE(fs::exists(Out() + "/" + f)) << f;
-  EXPECT_EQ(s.files.size(), 8u + 5u * kN);
+  EXPECT_TRUE(fs::exists(Out() + "/transforms.json"));
+  EXPECT_TRUE(fs::exists(Out() + "/nerfstudio_images/002.png"));  // the inputs were resized
+  EXPECT_EQ(s.files.size(), 9u + 6u * kN);
   for (const auto& e : fs::recursive_directory_iterator(Out())) {  // no temporary left behind
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
     EXPECT_EQ(e.path().filename().string().find("unfinished"), std::string::npos) << e.path();
@@ -294,6 +301,141 @@ TEST_F(Export, CamerasJsonAndDepthMapsReadBack) {
   const at::Tensor d = scene_.depthmaps[1];
   EXPECT_NEAR(png.at<uint16_t>(10, 20) * scale, d[10][20].item<double>(), scale);
   EXPECT_TRUE(io::LoadNpy(Out() + "/" + e["depth_npy"].get<std::string>()).equal(d));
+}
+
+// A transforms.json value: the frame's own key, or the top-level one all frames share.
+double Ns(const nlohmann::json& j, const nlohmann::json& frame, const char* key) {
+  return (frame.contains(key) ? frame[key] : j.at(key)).get<double>();
+}
+
+at::Tensor Mat4Of(const nlohmann::json& m) {
+  std::vector<double> v;
+  for (const auto& row : m)
+    for (const auto& x : row) v.push_back(x.get<double>());
+  return torch::tensor(v, torch::kFloat64).reshape({4, 4});
+}
+
+// transforms.json against cameras.json and the COLMAP model: the same cameras under the
+// documented changes (OpenCV -> OpenGL camera axes: y and z negated; principal point + 0.5, as
+// COLMAP's; the network size instead of COLMAP's original size), and a scene point projects
+// onto the centre of the pixel it came from under nerfstudio's own convention.
+TEST_F(Export, TransformsJsonIsTheCamerasOfCamerasJsonAndColmap) {
+  ExportScene(scene_, images_, Out());
+  const nlohmann::json t = nlohmann::json::parse(ReadFile(Out() + "/transforms.json"));
+  const nlohmann::json cj = nlohmann::json::parse(ReadFile(Out() + "/cameras.json"));
+  const auto cams = DataLines(ReadFile(Out() + "/sparse/0/cameras.txt"));
+  const auto ims = DataLines(ReadFile(Out() + "/sparse/0/images.txt"));
+  EXPECT_EQ(t["camera_model"], "OPENCV");
+  EXPECT_EQ(t["ply_file_path"], "scene.ply");
+  EXPECT_EQ(t["k1"].get<double>(), 0.0);
+  ASSERT_EQ(t["frames"].size(), static_cast<size_t>(kN));
+  EXPECT_TRUE(t.contains("fl_x"));  // one focal for every view here: a top-level key
+  for (int i = 0; i < kN; ++i) {
+    const nlohmann::json& f = t["frames"][i];
+    const nlohmann::json& c = cj["images"][i];
+    const std::string path = f["file_path"].get<std::string>();
+    EXPECT_EQ(path, "nerfstudio_images/00" + std::to_string(i) + ".png");
+    cv::Mat bgr = cv::imread(Out() + "/" + path, cv::IMREAD_COLOR), rgb;
+    ASSERT_FALSE(bgr.empty()) << path;
+    EXPECT_EQ(bgr.cols, Ns(t, f, "w"));
+    EXPECT_EQ(bgr.rows, Ns(t, f, "h"));
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    EXPECT_TRUE(torch::from_blob(rgb.data, {kH, kW, 3}, torch::kUInt8).equal(images_[i].rgb));
+    // cameras.json: K at the network size, cam_to_world in OpenCV axes.
+    EXPECT_NEAR(Ns(t, f, "fl_x"), c["K"][0][0].get<double>(), 1e-9);
+    EXPECT_NEAR(Ns(t, f, "fl_y"), c["K"][1][1].get<double>(), 1e-9);
+    EXPECT_NEAR(Ns(t, f, "cx"), c["K"][0][2].get<double>() + 0.5, 1e-9);
+    EXPECT_NEAR(Ns(t, f, "cy"), c["K"][1][2].get<double>() + 0.5, 1e-9);
+    const at::Tensor gl = Mat4Of(f["transform_matrix"]);
+    const at::Tensor flip = torch::diag(torch::tensor({1.0, -1.0, -1.0, 1.0}, torch::kFloat64));
+    const at::Tensor cv_c2w = gl.matmul(flip);
+    EXPECT_LT((cv_c2w - Mat4Of(c["cam_to_world"])).abs().max().item<double>(), 1e-9);
+    // COLMAP: the same camera at the original size (x_original = (x + crop) / scale) ...
+    std::istringstream cam(cams[i]);
+    int id, w, h;
+    std::string model;
+    double fx, fy, cx, cy;
+    cam >> id >> model >> w >> h >> fx >> fy >> cx >> cy;
+    const image::Image& im = images_[i];
+    EXPECT_NEAR(Ns(t, f, "fl_x"), fx * im.scale_x, 1e-6);
+    EXPECT_NEAR(Ns(t, f, "cx"), cx * im.scale_x - im.crop_x, 1e-6);
+    EXPECT_NEAR(Ns(t, f, "cy"), cy * im.scale_y - im.crop_y, 1e-6);
+    // ... and its world-to-camera pose is the inverse of the OpenCV-axes transform_matrix.
+    std::istringstream line(ims[2 * i]);
+    int image_id;
+    double qw, qx, qy, qz, tx, ty, tz;
+    line >> image_id >> qw >> qx >> qy >> qz >> tx >> ty >> tz;
+    EXPECT_EQ(f["colmap_im_id"], image_id);
+    const at::Tensor w2c = cv_c2w.inverse();
+    const at::Tensor r = align::QuatToRotmat(torch::tensor({qx, qy, qz, qw}, torch::kFloat64));
+    EXPECT_LT((r - w2c.narrow(0, 0, 3).narrow(1, 0, 3)).abs().max().item<double>(), 1e-6);
+    EXPECT_LT((torch::tensor({tx, ty, tz}, torch::kFloat64) - w2c.narrow(0, 0, 3).select(1, 3))
+                  .abs()
+                  .max()
+                  .item<double>(),
+              1e-6);
+    // nerfstudio's projection: camera looks down -z, image y is up; pixel (row, col) has its
+    // centre at (col + 0.5, row + 0.5).
+    const int row = 17, col = 40;
+    const at::Tensor x = scene_.pts3d[i][row][col].to(torch::kFloat64);
+    const at::Tensor p = gl.inverse().matmul(torch::cat({x, torch::ones({1}, torch::kFloat64)}));
+    const double z = -p[2].item<double>();
+    ASSERT_GT(z, 0);
+    EXPECT_NEAR(Ns(t, f, "fl_x") * p[0].item<double>() / z + Ns(t, f, "cx"), col + 0.5, 1e-3);
+    EXPECT_NEAR(Ns(t, f, "fl_y") * -p[1].item<double>() / z + Ns(t, f, "cy"), row + 0.5, 1e-3);
+  }
+}
+
+// Focals that differ between views are per-frame keys; the shared image size stays on top.
+TEST_F(Export, TransformsJsonPerFrameIntrinsicsWhenTheyDiffer) {
+  scene_.focals = torch::tensor({50.0, 60.0, 70.0});
+  ExportScene(scene_, images_, Out());
+  const nlohmann::json t = nlohmann::json::parse(ReadFile(Out() + "/transforms.json"));
+  EXPECT_FALSE(t.contains("fl_x"));
+  EXPECT_EQ(t["w"], kW);
+  EXPECT_EQ(t["h"], kH);
+  for (int i = 0; i < kN; ++i) {
+    EXPECT_EQ(t["frames"][i]["fl_x"].get<double>(), 50.0 + 10 * i);
+    EXPECT_FALSE(t["frames"][i].contains("w"));
+  }
+}
+
+// Inputs at the network size are named where they are (relative to the output folder) and not
+// copied; views without pixels name their original file with the cameras at its size.
+TEST_F(Export, TransformsJsonNamesInputsThatWereNotResized) {
+  fs::create_directories(dir_ + "/photos");
+  for (int i = 0; i < kN; ++i) {
+    image::Image& im = images_[i];
+    im.original_width = kW;
+    im.original_height = kH;
+    im.scale_x = im.scale_y = 1;
+    im.crop_y = 0;
+    im.path = dir_ + "/photos/v" + std::to_string(i) + ".png";
+    ASSERT_TRUE(cv::imwrite(im.path, cv::Mat(kH, kW, CV_8UC3, cv::Scalar(1, 2, 3))));
+  }
+  images_[2].path = dir_ + "/photos/missing.png";  // no file: its pixels are written
+  ExportScene(scene_, images_, Out());
+  const nlohmann::json t = nlohmann::json::parse(ReadFile(Out() + "/transforms.json"));
+  EXPECT_EQ(t["frames"][0]["file_path"], "../photos/v0.png");
+  EXPECT_EQ(t["frames"][1]["file_path"], "../photos/v1.png");
+  EXPECT_EQ(t["frames"][2]["file_path"], "nerfstudio_images/002.png");
+  EXPECT_FALSE(fs::exists(Out() + "/nerfstudio_images/000.png"));
+  EXPECT_NEAR(t["cx"].get<double>(), kW / 2.0 + 0.5, 1e-9);
+}
+
+// Views without pixels (align from pairs without images) name their original file, with the
+// cameras at its size (COLMAP's); a view with neither pixels nor a file is left out.
+TEST_F(Export, TransformsJsonWithoutPixelsNamesTheOriginals) {
+  for (auto& im : images_) im.rgb = at::Tensor();
+  images_[1].path.clear();  // neither pixels nor a file: left out
+  ExportScene(scene_, images_, Out());
+  const nlohmann::json t = nlohmann::json::parse(ReadFile(Out() + "/transforms.json"));
+  ASSERT_EQ(t["frames"].size(), 2u);
+  EXPECT_EQ(t["frames"][0]["file_path"], RelativeForTest("/photos/view0.jpg", Out()));
+  EXPECT_EQ(t["w"], 128);
+  EXPECT_NEAR(t["fl_x"].get<double>(), focal_ / 0.5, 1e-4);
+  EXPECT_NEAR(t["cy"].get<double>(), (kH / 2.0 + 0.5 + 1) / 0.5, 1e-6);  // COLMAP's cy
+  EXPECT_FALSE(fs::exists(Out() + "/nerfstudio_images"));
 }
 
 TEST_F(Export, ImagesWithoutPixelsAreGrey) {

@@ -5,6 +5,7 @@
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -48,5 +49,18 @@ struct ColmapText {
   size_t num_points = 0;
 };
 ColmapText ColmapModel(const std::vector<View>& views, const Points& points, int max_points);
+
+// The folder of transforms.json's images (the views' pixels at the network size).
+inline constexpr const char* kNerfstudioImages = "nerfstudio_images";
+
+// nerfstudio's transforms.json (nerfstudio.cc). `out_dir`: the folder it is published in (the
+// frames name the inputs used as they are relative to it); `images`: the PNGs to write, as (path
+// relative to out_dir, view index). An empty json when no view has pixels or a file.
+struct NerfstudioTransforms {
+  nlohmann::json json;
+  std::vector<std::pair<std::string, int>> images;
+};
+NerfstudioTransforms Transforms(const std::vector<View>& views, const std::string& out_dir,
+                                bool with_ply);
 
 }  // namespace test3r::exporter::internal
