@@ -79,7 +79,9 @@ if(NOT TEST3R_CORE_ONLY)
   find_package(CLI11 REQUIRED)
   find_package(Open3D REQUIRED)
   find_package(TinyGLTF REQUIRED)
-  test3r_module(image    DEPS test3r_util ${OpenCV_LIBS} TEST_DEPS test3r_io)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)  # EXIF focal priors (image/exif.h)
+  test3r_module(image    DEPS test3r_util ${OpenCV_LIBS} PkgConfig::LIBEXIF TEST_DEPS test3r_io)
   test3r_module(pose     DEPS test3r_align ${OpenCV_LIBS} TEST_DEPS test3r_io)
   if(TARGET test3r_ttt_tests)  # the TTT behaviour test reads the sample photos
     target_link_libraries(test3r_ttt_tests PRIVATE test3r_image)
@@ -113,8 +115,8 @@ if(NOT TEST3R_CORE_ONLY)
     # they write their inputs with the libraries they link.
     file(GLOB TEST3R_CLI_TEST_SOURCES CONFIGURE_DEPENDS tools/*_test.cc tools/*_testing.cc)
     add_executable(test3r_cli_tests ${TEST3R_CLI_TEST_SOURCES})
-    target_link_libraries(test3r_cli_tests PRIVATE test3r_model test3r_image GTest::gtest
-                          GTest::gtest_main)
+    target_link_libraries(test3r_cli_tests PRIVATE test3r_model test3r_image test3r_image_testing
+                          GTest::gtest GTest::gtest_main)
     target_compile_definitions(test3r_cli_tests PRIVATE TEST3R_CLI_PATH="$<TARGET_FILE:test3r_cli>")
     target_compile_options(test3r_cli_tests PRIVATE ${TEST3R_WARNINGS})
     target_precompile_headers(test3r_cli_tests REUSE_FROM test3r_util)

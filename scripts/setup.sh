@@ -17,6 +17,7 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libtinygltf-dev libstb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libzip-dev zlib1g-dev
+  libexif-dev  # --focal-prior exif (src/test3r/image/exif.cc)
   strace  # the trainer's kill-at-any-rename test (tools/train_cli_test.cc)
   pybind11-dev python3-dev python3-numpy python3-pytest  # the Python module (python/) and its tests
   python3-venv  # --libtorch pip: the virtual environment of PyPI's PyTorch

@@ -48,6 +48,7 @@ void RunAlign(AlignArgs& a) {
   const recon::ReconstructResult r =
       recon::Reconstruct(nullptr, {{}, std::move(file.images), std::move(p)}, o, hooks);
   EndBar(&bar);
+  for (const std::string& note : r.focal_notes) std::cout << note << "\n";
   std::cout << recon::DescribeScene(r.scene, r.used_pair_viewer);
   const Stopwatch export_time;
   std::cout << exporter::DescribeExport(

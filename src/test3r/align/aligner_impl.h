@@ -39,7 +39,9 @@ struct GlobalAligner::Impl {
 
   bool norm_pw_scale = true;
   bool poses_known = false, focals_known = false, pp_known = false;
-  bool adaptors_active = false;  // false: the adaptors are exactly 1 and are skipped
+  bool adaptors_active = false;      // false: the adaptors are exactly 1 and are skipped
+  std::vector<double> focal_priors;  // [n] pixels, 0 = none (empty without priors)
+  at::Tensor focal_grad_mask;        // [n, 1]: 0 where a fixed prior's focal is not optimised
 
   // Raw parameters.
   at::Tensor pw_poses, pw_adaptors, im_poses, im_depthmaps, im_focals, im_pp;

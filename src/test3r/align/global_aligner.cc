@@ -261,6 +261,24 @@ GlobalAligner::GlobalAligner(const PairPredictions& pairs, const GlobalAlignOpti
     for (int i = 0; i < m.n; ++i) m.SetFocal(i, f[i].item<double>());
     m.focals_known = true;
   }
+  if (options.focal_priors.defined() && !m.focals_known) {
+    if (options.focal_priors.numel() != m.n)
+      Fail("focal priors: expected ", m.n, " values, got ", options.focal_priors.sizes());
+    const at::Tensor f = options.focal_priors.reshape({-1}).to(torch::kCPU, torch::kFloat64);
+    std::vector<float> optimised(m.n, 1.0f);
+    for (int i = 0; i < m.n; ++i) {
+      const double prior = f[i].item<double>();
+      if (!std::isfinite(prior) || prior < 0)
+        Fail("focal priors: image ", i, " has ", prior, " (expected > 0 pixels, or 0 for none)");
+      m.focal_priors.push_back(prior);
+      if (prior > 0) {
+        m.SetFocal(i, prior);
+        if (options.fix_focal_priors) optimised[i] = 0.0f;
+      }
+    }
+    if (options.fix_focal_priors)
+      m.focal_grad_mask = torch::tensor(optimised, torch::kFloat32).view({m.n, 1}).to(m.fopt);
+  }
   if (options.known_pp.defined()) {
     if (options.known_pp.dim() != 2 || options.known_pp.size(0) != m.n ||
         options.known_pp.size(1) != 2)
@@ -347,7 +365,9 @@ void GlobalAligner::AdamStep(const std::map<std::string, at::Tensor>& grads, dou
       st.exp_avg = torch::zeros_like(p);
       st.exp_avg_sq = torch::zeros_like(p);
     }
-    const at::Tensor g = grad.to(p.options());
+    at::Tensor g = grad.to(p.options());
+    // A fixed focal prior: its gradient is 0 at every step, so Adam never moves it.
+    if (name == "im_focals" && m.focal_grad_mask.defined()) g = g * m.focal_grad_mask;
     st.step += 1;
     // Same operations, in the same order, as torch.optim.Adam (single-tensor path).
     st.exp_avg.mul_(b1).add_(g, 1 - b1);

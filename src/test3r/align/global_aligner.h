@@ -88,6 +88,11 @@ struct GlobalAlignOptions {
   at::Tensor known_poses;   // [n, 4, 4] cam-to-world
   at::Tensor known_focals;  // [n] pixels
   at::Tensor known_pp;      // [n, 2] pixels
+  // Focal priors [n] pixels (e.g. from EXIF), 0 = none: a prior replaces the spanning tree's
+  // estimate as the initial focal (and is the focal of its PnP); with fix_focal_priors the focals
+  // that have one are not optimised and the others are. Ignored with known_focals.
+  at::Tensor focal_priors;
+  bool fix_focal_priors = false;
   // Poses the views the spanning tree leaves unposed (and every edge for init "known_poses");
   // an Error when needed and unset. recon::Reconstruct sets OpenCV's, as upstream.
   PnpSolver pnp;

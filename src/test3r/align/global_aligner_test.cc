@@ -188,6 +188,38 @@ TEST_F(GaFixture, KnownFocalsAreFrozen) {
   EXPECT_LT(MaxRelDiff(ga.Focals(), torch::full({4}, 60.0)), 1e-6);
 }
 
+// Focal priors (e.g. EXIF): the initial focal of the images that have one; fixed ones stay
+// exactly at the prior while the others are optimised.
+TEST_F(GaFixture, FocalPriorsInitialiseOrFixTheirImages) {
+  GlobalAlignOptions opt = RunOptions("cosine");
+  opt.focal_priors = torch::tensor({0.0, 70.0, 0.0, 55.0}, torch::kFloat64);
+  opt.niter = 20;
+  {
+    GlobalAligner ga(GaInputs(f()), opt);
+    ga.Init();
+    const at::Tensor init = ga.Focals().to(torch::kFloat64);
+    EXPECT_NEAR(init[1].item<double>(), 70.0, 1e-3);
+    EXPECT_NEAR(init[3].item<double>(), 55.0, 1e-3);
+    ga.Optimize();
+    EXPECT_GT(std::abs(ga.Focals()[1].item<double>() - init[1].item<double>()), 1e-4);
+  }
+  opt.fix_focal_priors = true;
+  GlobalAligner ga(GaInputs(f()), opt);
+  EXPECT_EQ(ga.TrainableNames()[3], "im_focals");  // the images without a prior still move
+  ga.Init();
+  const at::Tensor init = ga.Focals().clone();
+  ga.Optimize();
+  const at::Tensor after = ga.Focals();
+  EXPECT_EQ(after[1].item<float>(), init[1].item<float>());
+  EXPECT_EQ(after[3].item<float>(), init[3].item<float>());
+  EXPECT_NEAR(after[1].item<double>(), 70.0, 1e-3);
+  EXPECT_NE(after[0].item<float>(), init[0].item<float>());
+  opt.focal_priors = torch::tensor({0.0, -1.0, 0.0, 55.0}, torch::kFloat64);
+  EXPECT_THROW(GlobalAligner(GaInputs(f()), opt), Error);
+  opt.focal_priors = torch::ones({3});
+  EXPECT_THROW(GlobalAligner(GaInputs(f()), opt), Error);
+}
+
 TEST_F(GaFixture, KnownPosesFixTheFrame) {
   GlobalAlignOptions opt = RunOptions("cosine");
   const at::Tensor gt = f().at("gt.poses");

@@ -186,6 +186,9 @@ MstResult GlobalAligner::InitMst() {
   std::vector<std::optional<double>> focals(n);
   res.posed_by_pnp.assign(n, false);
 
+  for (int i = 0; i < n && i < static_cast<int>(m.focal_priors.size()); ++i)
+    if (m.focal_priors[i] > 0) focals[i] = m.focal_priors[i];
+
   ScoredEdge first = todo.back();
   todo.pop_back();
   int cur = edge_index.at({first.i, first.j});  // upstream's i_j, kept across iterations
@@ -193,7 +196,7 @@ MstResult GlobalAligner::InitMst() {
   res.pts3d[first.j] = m.pred_j[cur].clone();
   std::set<int> done = {first.i, first.j};
   poses[first.i] = Eye4(m.fopt);
-  focals[first.i] = EstimateFocal(m.pred_i[cur]);
+  if (!focals[first.i]) focals[first.i] = EstimateFocal(m.pred_i[cur]);
   res.edges.push_back({first.i, first.j});
 
   size_t stalled = 0;  // consecutive re-queued edges (a disconnected tree would loop forever)

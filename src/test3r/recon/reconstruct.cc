@@ -10,6 +10,7 @@
 
 #include "test3r/align/clean_pointcloud.h"
 #include "test3r/align/scene_graph.h"
+#include "test3r/image/exif.h"
 #include "test3r/model/runtime.h"
 #include "test3r/pose/pair_viewer.h"
 #include "test3r/pose/pnp.h"
@@ -52,11 +53,29 @@ align::GlobalAlignOptions AlignmentOptions(const ReconstructOptions& o,
   return ga;
 }
 
+// The priors into the optimiser's options: every image fixed is a known focal (as --focal),
+// otherwise initial values (fixed or not) for the images that have one.
+void ApplyFocalPriors(const std::vector<double>& priors, bool fixed, int num_images,
+                      align::GlobalAlignOptions* ga) {
+  if (priors.empty() || ga->known_focals.defined()) return;
+  if (static_cast<int>(priors.size()) != num_images)
+    Fail("focal priors: ", priors.size(), " images for ", num_images, " scene views");
+  if (std::none_of(priors.begin(), priors.end(), [](double f) { return f > 0; })) return;
+  const at::Tensor f = torch::tensor(priors, torch::kFloat64);
+  if (fixed && std::all_of(priors.begin(), priors.end(), [](double v) { return v > 0; })) {
+    ga->known_focals = f;
+  } else {
+    ga->focal_priors = f;
+    ga->fix_focal_priors = fixed;
+  }
+}
+
 align::Scene Align(const align::PairPredictions& predictions,
                    const std::vector<image::Image>& images, const ReconstructOptions& o,
                    const align::GlobalAlignOptions& ga, const align::ProgressCallback& progress,
                    bool* used_pair_viewer) {
-  const bool known = ga.known_poses.defined() || ga.known_focals.defined();
+  const bool known =
+      ga.known_poses.defined() || ga.known_focals.defined() || ga.focal_priors.defined();
   align::Scene scene;
   *used_pair_viewer = o.pair_viewer_for_two && !known && IsOnePair(predictions.edges);
   if (*used_pair_viewer) {
@@ -91,6 +110,32 @@ void ReconstructOptions::Validate() const {
   CheckRanges(table);
   if (align.schedule != "cosine" && align.schedule != "linear")
     FailOption("align.schedule", align.schedule, "expected cosine or linear");
+  if (!focal_prior.empty() && focal_prior != "none" && focal_prior != "exif")
+    FailOption("focal_prior", focal_prior, "expected exif or none");
+  const bool prior = focal_prior == "exif";
+  if (prior && focal > 0) FailOption("focal_prior", focal_prior, "give it or a focal, not both");
+  if (focal_fixed && !prior) FailOption("focal_fixed", "true", "needs a focal prior (exif)");
+}
+
+std::vector<double> FocalPriors(const std::vector<image::Image>& images,
+                                const ReconstructOptions& o, std::vector<std::string>* notes) {
+  if (o.focal_prior != "exif") return {};
+  std::vector<double> priors;
+  for (const image::Image& im : images) {
+    std::string why;
+    const std::optional<double> f = image::ExifFocalInNetworkPixels(im, &why);
+    priors.push_back(f.value_or(0.0));
+    const std::string name = im.path.empty() ? "an image without a file" : im.path;
+    std::ostringstream line;
+    if (f) {
+      line << "focal prior: " << name << ": " << std::fixed << std::setprecision(2) << *f
+           << " network pixels from EXIF" << (o.focal_fixed ? " (fixed)" : "");
+    } else {
+      line << "focal prior: " << name << ": " << why << "; its focal is estimated";
+    }
+    if (notes) notes->push_back(line.str());
+  }
+  return priors;
 }
 
 image::Resize NetworkInput(const model::ModelConfig& config, int size, bool square_ok) {
@@ -182,7 +227,14 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
   r.seconds.load = Since(start);
   // Everything about the inputs is checked before the network runs.
   const int n = input.predictions ? NumImages(r.pairs) : static_cast<int>(r.images.size());
-  const align::GlobalAlignOptions ga = AlignmentOptions(o, r.images, n);
+  align::GlobalAlignOptions ga = AlignmentOptions(o, r.images, n);
+  if (o.focal_prior == "exif") {
+    if (static_cast<int>(r.images.size()) != n)
+      FailOption("focal_prior", o.focal_prior, "needs the images' files (", r.images.size(),
+                 " images described for ", n, " scene views)");
+    r.focal_priors = FocalPriors(r.images, o, &r.focal_notes);
+    ApplyFocalPriors(r.focal_priors, o.focal_fixed, n, &ga);
+  }
 
   if (!input.predictions) {
     model::Dust3r& model = *net;
@@ -226,7 +278,14 @@ OptionTable AlignmentOptionTable(ReconstructOptions* o, bool scene) {
       OptionSpec{"lr", &a.lr, "Adam learning rate", "align.lr"}.Above(0, 10),
       OptionSpec{"focal", &o->focal,
                  "known focal in network pixels for every image, not optimised (0 = estimate)"}
-          .Range(0, 1e6)};
+          .Range(0, 1e6),
+      {"focal-prior", &o->focal_prior,
+       "exif: start each image's focal from its EXIF focal length (35 mm equivalent, or focal "
+       "and sensor resolution); images without one are estimated",
+       "focal_prior"},
+      {"focal-fixed", &o->focal_fixed,
+       "with --focal-prior: keep the prior focals fixed instead of optimising them",
+       "focal_fixed"}};
   if (!scene) return t;
   Append(&t, {OptionSpec{"min-conf-thr", &a.min_conf_thr,
                          "confidence threshold of the masks (PnP pixels, exported points)",
@@ -273,6 +332,7 @@ std::string DescribeInference(const ReconstructResult& r, const ReconstructOptio
     s << ", " << r.images[0].width << "x" << r.images[0].height << " at the network\n";
   else
     s << ", mixed sizes (pairs run one at a time)\n";
+  for (size_t k = 0; k < r.focal_notes.size() && k < inputs; ++k) s << r.focal_notes[k] << "\n";
   if (r.tuning) s << ttt::DescribeTuning(*r.tuning, *o.ttt);
   s << "pairs: " << r.pairs.size() << " (" << o.scene_graph << ", symmetrised); encoder ran "
     << r.inference.images_encoded << " images in " << r.inference.encoder_batches

@@ -38,6 +38,11 @@ struct ReconstructOptions {
   // Known focal (network pixels) for every image, not optimised; 0 = estimated. Ignored where
   // known_cameras or align.known_focals are set.
   double focal = 0;
+  // "exif": each image's EXIF focal length (image::ExifFocalInNetworkPixels) initialises its focal,
+  // or with focal_fixed fixes it; images without one are estimated as usual (one note each in
+  // ReconstructResult::focal_notes). "" or "none": every focal is estimated. Not with `focal`.
+  std::string focal_prior;
+  bool focal_fixed = false;
   bool clean_depth = false;  // upstream clean_pointcloud (tol 0.001, bad_conf 0) after alignment
   bool mask_sky = false;     // upstream mask_sky: confidence 0 on SegmentSky pixels
   // Test3R: fresh prompts tuned on the scene's images before the inference; they stay in the
@@ -92,6 +97,10 @@ struct ReconstructResult {
   std::optional<ttt::TuneResult> tuning;  // with options.ttt
   bool used_pair_viewer = false;
   StageSeconds seconds;
+  // With options.focal_prior: the prior of every scene image in network pixels (0 = none) and
+  // one line per image saying where its focal came from.
+  std::vector<double> focal_priors;
+  std::vector<std::string> focal_notes;
 };
 
 // The network input for a model: ModelConfig::Input(size) as image::Resize.
@@ -112,6 +121,11 @@ std::string DescribeScene(const align::Scene& scene, bool pair_viewer);
 // batches.
 std::string DescribeInference(const ReconstructResult& result, const ReconstructOptions& options,
                               size_t inputs);
+
+// The focal priors of `images` (options.focal_prior), as Reconstruct applies them: the values
+// in network pixels (0 = none) and the notes. Errors name the file (an absurd EXIF focal).
+std::vector<double> FocalPriors(const std::vector<image::Image>& images,
+                                const ReconstructOptions& options, std::vector<std::string>* notes);
 
 // The whole pipeline. `net` may be null only for saved predictions. A single image is duplicated
 // as upstream does. Nothing is written to disk.
