@@ -3,7 +3,6 @@
 #include <torch/torch.h>
 
 #include <cmath>
-#include <limits>
 
 #include "test3r/align/geometry.h"
 #include "test3r/pose/pnp.h"
@@ -88,7 +87,9 @@ PairViewerResult PairViewer(const align::PairPredictions& pairs, const PairViewe
     scene.conf.push_back(im_conf[i]);
     scene.masks.push_back(im_conf[i] > options.min_conf_thr);
   }
-  scene.final_loss = std::numeric_limits<double>::quiet_NaN();
+  // Nothing is optimised: no loss to report, and 0 rather than upstream's NaN (PairViewer's
+  // forward returns float('nan')), which scene.npz, cameras.json and run.json would carry.
+  scene.final_loss = 0;
   return out;
 }
 

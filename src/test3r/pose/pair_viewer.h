@@ -16,7 +16,7 @@ struct PairViewerOptions {
 };
 
 struct PairViewerResult {
-  align::Scene scene;  // final_loss is NaN (nothing is optimised)
+  align::Scene scene;  // final_loss is 0 and loss_curve empty (nothing is optimised)
   // mean(conf_i) * mean(conf_j) of the edges (0, 1) and (1, 0); the larger picks the reference
   // camera (the world frame is the first camera of that edge).
   std::array<double, 2> edge_scores = {0, 0};

@@ -67,7 +67,8 @@ TEST(PairViewer, MatchesUpstream) {
   EXPECT_LE(dir_err, 0.5);
   EXPECT_LE(focal_err, 5e-3);
   EXPECT_LT(MaxAbsDiff(scene.principal_points, f.at("pairviewer.principal_points")), 1e-6);
-  EXPECT_TRUE(std::isnan(scene.final_loss));
+  EXPECT_EQ(scene.final_loss, 0.0);  // nothing optimised; upstream's NaN is not exported
+  EXPECT_TRUE(scene.loss_curve.empty());
   ASSERT_EQ(scene.masks.size(), 2u);
   EXPECT_EQ(scene.pts3d[1].sizes(), (std::vector<int64_t>{48, 64, 3}));
 }

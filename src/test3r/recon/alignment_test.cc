@@ -85,7 +85,7 @@ TEST_F(GaFixture, PairViewerForTwoImagesOptimiserForMore) {
   const ReconstructResult two = Reconstruct(nullptr, {{}, {}, GaInputs(f(), {0, 6})}, {});
   EXPECT_TRUE(two.used_pair_viewer);
   const Scene& scene = two.scene;
-  EXPECT_TRUE(std::isnan(scene.final_loss));  // no optimisation
+  EXPECT_EQ(scene.final_loss, 0.0);  // no optimisation
   EXPECT_LT(MaxAbsDiff(scene.poses_c2w, f().at("pairviewer.im_poses")), 1e-4);
   // Three images: the optimiser (few iterations here).
   ReconstructOptions opt;
