@@ -72,6 +72,12 @@ Image Preprocess(const cv::Mat& rgb, int size, bool square_ok, int patch_size,
   }
   const int width1 = rgb.cols;
   const int height1 = rgb.rows;
+  // An image that fits inside one patch (a 1x1 PNG) holds less than one token's pixels: upsampled
+  // to the network input it gave a scene of 0 points with exit 0.
+  if (width1 < patch_size && height1 < patch_size) {
+    Fail("cannot preprocess ", what, " (", width1, "x", height1, "): smaller than one ", patch_size,
+         "x", patch_size, " patch of the network");
+  }
 
   cv::Mat resized;
   if (size == kSquareCropSize) {

@@ -47,7 +47,8 @@ struct Resize {
 
 // Resizes and centre-crops decoded RGB pixels (CV_8UC3) like upstream load_images. Shrinking uses
 // Lanczos, anything else bicubic, both bit-exact with Pillow (see ResizePil). Error when size or
-// patch_size is not positive, or when the crop would be empty.
+// patch_size is not positive, when the image fits inside one patch (width and height both below
+// patch_size), or when the crop would be empty.
 Image PreprocessRgb(const cv::Mat& rgb8, const Resize& resize);
 
 // ReadRgb + PreprocessRgb; errors name the file.

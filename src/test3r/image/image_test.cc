@@ -252,6 +252,25 @@ TEST(Preprocess, RejectsBadArguments) {
   EXPECT_NO_THROW(PreprocessRgb(RandomRgb(20, 300, 12), {224, 16}));
 }
 
+// An image that fits inside one patch is refused in both modes (a 1x1 PNG gave a scene of 0
+// points); one side of at least a patch is read as upstream reads it.
+TEST(Preprocess, RefusesAnImageSmallerThanOnePatch) {
+  for (const int size : {224, 512}) {
+    for (const auto& [w, h] : {std::pair{1, 1}, std::pair{15, 15}, std::pair{8, 12}}) {
+      const std::string message = ErrorMessage([&] {
+        PreprocessRgb(RandomRgb(w, h, 13), {size, 16});
+      });
+      EXPECT_NE(message.find("RGB image (" + std::to_string(w) + "x" + std::to_string(h) +
+                             "): smaller than one 16x16 patch"),
+                std::string::npos)
+          << message;
+    }
+    EXPECT_NO_THROW(PreprocessRgb(RandomRgb(16, 16, 14), {size, 16}));
+    EXPECT_NO_THROW(PreprocessRgb(RandomRgb(16, 12, 15), {size, 16}));
+  }
+  EXPECT_NO_THROW(PreprocessRgb(RandomRgb(1, 1, 16), {512, 1}));  // a patch of one pixel
+}
+
 // ---------------------------------------------------------------------------------------------
 // ResizePil
 
