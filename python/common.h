@@ -10,7 +10,9 @@
 #include <pybind11/stl.h>
 
 #include <cstdint>
+#include <memory>
 #include <optional>
+#include <shared_mutex>
 #include <string>
 #include <vector>
 
@@ -23,10 +25,55 @@ namespace test3r::python {
 
 namespace py = pybind11;
 
+// What serialises the calls on one Model (ModelAccess).
+struct ModelLock {
+  std::shared_timed_mutex mutex;
+};
+
 // A loaded network and where it runs (test3r.Model).
 struct Model {
   model::Dust3r net{nullptr};
   model::RuntimeOptions runtime;
+  std::shared_ptr<ModelLock> lock = std::make_shared<ModelLock>();
+};
+
+// Holds a Model for one call. kRead (infer, reconstruct, the prompts property) shares it with
+// other reads; kWrite (tune, reconstruct(ttt=True), set_prompts, clear_prompts) has it alone, so
+// no inference sees prompts being tuned. A call that finds it held in the other mode by another
+// thread waits, with the GIL released and Ctrl-C still raising KeyboardInterrupt; a call made on
+// the thread that holds it (from a progress callback) is an Error, except a read inside a read.
+// Needs the GIL.
+class ModelAccess {
+ public:
+  enum Mode { kRead, kWrite };
+  ModelAccess(const Model& m, Mode mode, const char* call);
+  ~ModelAccess();
+  ModelAccess(const ModelAccess&) = delete;
+  ModelAccess& operator=(const ModelAccess&) = delete;
+
+ private:
+  ModelLock* lock_;
+  Mode mode_;
+  bool nested_ = false;  // a read inside a read on this thread: nothing locked
+};
+
+// Puts the network's prompts back as they were when it was made, unless Keep() was called: tune and
+// reconstruct(ttt=True) leave the Model's prompts untouched when they end with any exception
+// (KeyboardInterrupt, an error raised by a progress callback, a diverged tuning).
+class RestorePromptsUnlessKept {
+ public:
+  explicit RestorePromptsUnlessKept(model::Dust3r& net) : net_(net), saved_(net->prompts()) {}
+  ~RestorePromptsUnlessKept() {
+    if (!kept_) net_->set_prompts(saved_);
+  }
+  RestorePromptsUnlessKept(const RestorePromptsUnlessKept&) = delete;
+  RestorePromptsUnlessKept& operator=(const RestorePromptsUnlessKept&) = delete;
+  void Keep() { kept_ = true; }
+
+ private:
+  model::Dust3r& net_;
+  model::Prompts saved_;  // the same tensor: tuning makes new ones and never writes into it
+  bool kept_ = false;
 };
 
 // A CPU copy of `t` as a numpy array of the same dtype (float32/64, uint8, bool, int64).

@@ -4,6 +4,8 @@
 #include <pybind11/stl/filesystem.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <optional>
 #include <sstream>
@@ -27,6 +29,62 @@ namespace test3r::python {
 namespace {
 
 using Path = std::filesystem::path;
+
+// The Model locks this thread holds, with the call that took each.
+struct HeldLock {
+  const ModelLock* lock;
+  ModelAccess::Mode mode;
+  const char* call;
+};
+thread_local std::vector<HeldLock> held_locks;
+
+}  // namespace
+
+ModelAccess::ModelAccess(const Model& m, Mode mode, const char* call)
+    : lock_(m.lock.get()), mode_(mode) {
+  const auto mine = std::find_if(held_locks.begin(), held_locks.end(),
+                                 [&](const HeldLock& h) { return h.lock == lock_; });
+  if (mine != held_locks.end()) {
+    if (mode == kRead && mine->mode == kRead) {
+      nested_ = true;
+      return;
+    }
+    Fail("Model.", call, " cannot run inside Model.", mine->call,
+         " on the same Model (it was called from that call's progress callback)");
+  }
+  const auto try_lock = [&](std::chrono::milliseconds wait) {
+    return mode == kWrite ? lock_->mutex.try_lock_for(wait)
+                          : lock_->mutex.try_lock_shared_for(wait);
+  };
+  if (!try_lock(std::chrono::milliseconds(0))) {
+    // Another thread tunes (or infers while this call tunes): wait for it without the GIL, which
+    // its progress callbacks need, and let Ctrl-C end the wait.
+    for (;;) {
+      bool locked;
+      {
+        py::gil_scoped_release nogil;
+        locked = try_lock(std::chrono::milliseconds(50));
+      }
+      if (locked) break;
+      if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+    }
+  }
+  held_locks.push_back({lock_, mode, call});
+}
+
+ModelAccess::~ModelAccess() {
+  if (nested_) return;
+  const auto mine = std::find_if(held_locks.begin(), held_locks.end(),
+                                 [&](const HeldLock& h) { return h.lock == lock_; });
+  if (mine != held_locks.end()) held_locks.erase(mine);
+  if (mode_ == kWrite) {
+    lock_->mutex.unlock();
+  } else {
+    lock_->mutex.unlock_shared();
+  }
+}
+
+namespace {
 
 // Tuned (or loaded) prompts, with what the tuning reported.
 struct PyPrompts {
@@ -69,6 +127,7 @@ int64_t NumParameters(const Model& m) {
 
 py::dict Infer(Model& m, const py::object& image1, const py::object& image2,
                std::optional<int> size) {
+  const ModelAccess access(m, ModelAccess::kRead, "infer");
   const std::vector<image::Image> im = PrepareImages(m, {image1, image2}, size.value_or(0));
   model::PairOutput out;
   {
@@ -121,6 +180,7 @@ PyPrompts Tune(Model& m, const std::vector<py::object>& images, bool shallow,
   if (images.empty()) Fail("tune needs at least one image");
   const ttt::TuneOptions o = TuneKwargs(shallow, lr, epochs, accum, prompt_length, max_triplets,
                                         seed, loss, order, distinct_sources, memory);
+  const ModelAccess access(m, ModelAccess::kWrite, "tune");
   const c10::Device device = model::ModelDevice(m.net);
   std::vector<at::Tensor> tensors;
   for (const auto& im : PrepareImages(m, images, size.value_or(0)))
@@ -128,11 +188,13 @@ PyPrompts Tune(Model& m, const std::vector<py::object>& images, bool shallow,
   const auto report = [&progress](int done, int total, double value) {
     Report(progress, "ttt", done, total, value);
   };
+  RestorePromptsUnlessKept restore(m.net);
   ttt::TuneResult r;
   {
     py::gil_scoped_release nogil;
     r = ttt::Tune(m.net, tensors, o, report);
   }
+  restore.Keep();
   return {r.prompts, r.losses, r.consistency_before, r.consistency_after, r.num_triplets};
 }
 
@@ -161,6 +223,7 @@ void SetPrompts(Model& m, const PyPrompts& p) {
          layers, ", Np, ", c.enc_embed_dim, "])");
   model::Prompts placed = p.prompts;
   placed.tokens = t.to(model::ModelDevice(m.net));
+  const ModelAccess access(m, ModelAccess::kWrite, "set_prompts");
   m.net->set_prompts(placed);
 }
 
@@ -214,7 +277,10 @@ void RegisterModel(py::module_& m) {
       << ", seed " << tune_defaults.triplets.seed
       << "). loss 'l1' or 'scale-invariant'; memory 'low' (activations recomputed in backward) or\n"
       << "'fast' (kept).\nprogress: None, True (a counter on stderr) or a "
-         "callable(stage, done, total, loss). The model keeps the tuned prompts; returns them.";
+         "callable(stage, done, total, loss). The model keeps the tuned prompts; returns them.\n"
+      << "On any exception (Ctrl-C, an error raised by progress, ...) the model keeps exactly\n"
+      << "the prompts it had before the call. Other threads' calls on this Model wait\n"
+      << "until the tuning ends.";
   static const std::string tune_doc = doc.str();  // pybind11 keeps the pointer
   py::class_<Model>(m, "Model",
                     "A DUSt3R network, loaded once. weights: a model directory (model.safetensors "
@@ -222,7 +288,13 @@ void RegisterModel(py::module_& m) {
                     "models/test3r_small); random_init: a config.json built with random weights "
                     "(seed). device 'cpu' or 'cuda', dtype 'auto' (bf16 on CPUs with native bf16 "
                     "and on CUDA, fp32 elsewhere), 'fp32', 'bf16' or 'fp16' (CUDA), threads: "
-                    "LibTorch intra-op threads (None or 0 = all cores).")
+                    "LibTorch intra-op threads (None or 0 = all cores).\n\n"
+                    "Threads: tuning (tune, reconstruct(ttt=True)) and set_prompts / "
+                    "clear_prompts have the Model alone; infer, reconstruct and prompts may run "
+                    "together. A call that meets the other kind in another thread waits for it "
+                    "(the GIL released, Ctrl-C still stops the wait), so an inference never sees "
+                    "prompts being tuned. A call on this Model from inside one of its own "
+                    "progress callbacks raises test3r.Error (except a read inside a read).")
       .def(py::init(&MakeModel), py::arg("weights") = py::none(),
            py::arg("random_init") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu",
            py::arg("dtype") = "auto", py::arg("threads") = py::none())
@@ -246,10 +318,16 @@ void RegisterModel(py::module_& m) {
       .def("set_prompts", &SetPrompts, py::arg("prompts"),
            "Use these prompts for every later call (checked against the encoder).")
       .def(
-          "clear_prompts", [](Model& m) { m.net->clear_prompts(); }, "Back to the plain network.")
+          "clear_prompts",
+          [](Model& m) {
+            const ModelAccess access(m, ModelAccess::kWrite, "clear_prompts");
+            m.net->clear_prompts();
+          },
+          "Back to the plain network.")
       .def_property_readonly(
           "prompts",
           [](const Model& m) -> std::optional<PyPrompts> {
+            const ModelAccess access(m, ModelAccess::kRead, "prompts");
             if (!m.net->prompts().active()) return std::nullopt;
             return PyPrompts{m.net->prompts(), {}, -1, -1, 0};
           },

@@ -88,10 +88,17 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   hooks.alignment_progress = [&](int iteration, double loss) {
     report("alignment", iteration + 1, o.align.niter, loss);
   };
+  // Tuning changes the Model's prompts: alone on the Model, and undone unless the whole call
+  // succeeds.
+  const ModelAccess access(m, ttt ? ModelAccess::kWrite : ModelAccess::kRead,
+                           ttt ? "reconstruct(ttt=True)" : "reconstruct");
+  std::optional<RestorePromptsUnlessKept> restore;
+  if (ttt) restore.emplace(m.net);  // (a plain reconstruct shares the Model: it writes nothing)
   {
     py::gil_scoped_release nogil;
     s.result = recon::Reconstruct(&m.net, std::move(input), o, hooks);
   }
+  if (restore) restore->Keep();
   return s;
 } catch (const OptionError& e) {
   throw Error(e.Message(ReconstructKeyword(e.option())));
@@ -176,8 +183,9 @@ void RegisterScene(py::module_& m) {
       .def_property_readonly(
           "loss_curve", [](const PyScene& s) { return s.result.scene.loss_curve; },
           "the alignment loss before each iteration (empty for the pair viewer)")
-      .def_property_readonly("final_loss",
-                             [](const PyScene& s) { return s.result.scene.final_loss; })
+      .def_property_readonly(
+          "final_loss", [](const PyScene& s) { return s.result.scene.final_loss; },
+          "the alignment's last loss; 0.0 for the pair viewer (two images, nothing optimised)")
       .def_property_readonly("used_pair_viewer",
                              [](const PyScene& s) { return s.result.used_pair_viewer; })
       .def_property_readonly(
@@ -225,7 +233,9 @@ void RegisterScene(py::module_& m) {
       "`test3r reconstruct`: optional Test3R tuning (ttt=True; the model keeps the prompts),\n"
       "pairs of the scene graph, the network, then the pair viewer (two images) or the global\n"
       "aligner. The keywords are the CLI's flags with '_' for '-'; poses: a cameras.json.\n"
-      "progress: None, True (a counter on stderr) or a callable(stage, done, total, loss).");
+      "progress: None, True (a counter on stderr) or a callable(stage, done, total, loss).\n"
+      "With ttt=True the call has the model alone (other threads' calls on it wait) and, on any\n"
+      "exception, leaves the model's prompts as they were before the call.");
 }
 
 }  // namespace test3r::python

@@ -36,6 +36,18 @@ class Prompts:
     def load(path: PathLike, model: Optional["Model"] = None) -> "Prompts": ...
 
 class Model:
+    """A DUSt3R network, loaded once.
+
+    Threads: tuning (`tune`, `reconstruct(ttt=True)`) and `set_prompts` / `clear_prompts` have
+    the Model alone; `infer`, `reconstruct` and the `prompts` property may run together. A call
+    that meets the other kind running in another thread waits until it ends (the GIL is
+    released while it waits, and Ctrl-C still raises KeyboardInterrupt there), so an inference
+    never sees prompts that are being tuned: `infer` started during a `tune` returns the result
+    with the tuned prompts. A call on this Model from inside one of its own progress callbacks
+    raises `Error` (the call would deadlock or read half-tuned prompts), except a read inside a
+    read (e.g. `prompts` from a plain `reconstruct`'s callback).
+    """
+
     def __init__(
         self,
         weights: Optional[PathLike] = None,
@@ -74,7 +86,13 @@ class Model:
         memory: str = "low",
         size: Optional[int] = None,
         progress: Union[None, bool, Progress] = None,
-    ) -> Prompts: ...
+    ) -> Prompts:
+        """Test3R prompt tuning on the images, as `test3r tune`; the Model keeps the prompts.
+
+        On any exception (KeyboardInterrupt, an error raised by `progress`, ...) the Model
+        keeps exactly the prompts it had before the call. Other threads' calls on
+        this Model wait until the tuning ends.
+        """
     def set_prompts(self, prompts: Prompts) -> None: ...
     def clear_prompts(self) -> None: ...
 
@@ -102,7 +120,8 @@ class Scene:
     @property
     def loss_curve(self) -> List[float]: ...
     @property
-    def final_loss(self) -> float: ...
+    def final_loss(self) -> float:
+        """The alignment's last loss; 0.0 for the pair viewer (two images: nothing optimised)."""
     @property
     def used_pair_viewer(self) -> bool: ...
     @property
@@ -137,7 +156,13 @@ def reconstruct(
     prompt_order: str = "paper",
     ttt_memory: str = "low",
     progress: Union[None, bool, Progress] = None,
-) -> Scene: ...
+) -> Scene:
+    """Images to an aligned Scene, as `test3r reconstruct`.
+
+    With ttt=True the call tunes the model's prompts first and the model keeps them; it has the
+    Model alone while it runs (as `Model.tune`), and on any exception, at any stage, the Model
+    keeps exactly the prompts it had before the call.
+    """
 def metrics(
     pred_points: npt.ArrayLike, gt_points: npt.ArrayLike, icp_threshold: float = 0.1, icp: bool = True
 ) -> Dict[str, Any]: ...

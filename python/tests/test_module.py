@@ -10,6 +10,8 @@ import pathlib
 import struct
 import subprocess
 import sys
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -244,6 +246,8 @@ def test_errors(random_model, samples, tmp_path):
         random_model.infer(np.zeros((8, 8, 3), np.float32), samples[0])
     with pytest.raises(ValueError, match="Nx3"):
         test3r.metrics(np.zeros((4, 2)), np.zeros((4, 3)))
+    with pytest.raises(test3r.Error, match=r"\(1x1\): smaller than one 16x16 patch"):
+        random_model.infer(np.zeros((1, 1, 3), np.uint8), samples[0], size=SIZE)
     assert issubclass(test3r.Error, ValueError)
 
 
@@ -303,4 +307,162 @@ except KeyboardInterrupt:
 """
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "interrupted after" in r.stdout, r.stdout + r.stderr
+    print(r.stdout.strip())
+
+
+def _raise_at(stage_name, at, exception=KeyboardInterrupt):
+    """A progress callback that raises at the first report of `stage_name` with done >= at."""
+    def progress(stage, done, total, loss):
+        if stage == stage_name and done >= at:
+            raise exception("raised by the progress callback")
+    return progress
+
+
+def _same_outputs(a, b):
+    return sorted(a) == sorted(b) and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+TUNE = dict(epochs=1, prompt_length=2, size=SIZE, lr=1e-2, max_triplets=4, accum=1)
+
+
+def test_an_interrupted_tune_leaves_the_prompts_exactly_as_before(random_model, synth_views):
+    pair = (synth_views[0], synth_views[1])
+    plain = random_model.infer(*pair, size=SIZE)
+    try:
+        # No prompts before: none after, and infer gives what it gave.
+        with pytest.raises(KeyboardInterrupt):
+            random_model.tune(synth_views, progress=_raise_at("ttt", 3), **TUNE)
+        assert random_model.prompts is None
+        assert _same_outputs(random_model.infer(*pair, size=SIZE), plain)
+        # Earlier prompts (another length): exactly those after an interrupt or any other error.
+        earlier = random_model.tune(synth_views, **{**TUNE, "prompt_length": 3})
+        with_earlier = random_model.infer(*pair, size=SIZE)
+        assert not _same_outputs(with_earlier, plain)
+        for exception in (KeyboardInterrupt, RuntimeError):
+            with pytest.raises(exception, match="raised by the progress callback"):
+                random_model.tune(synth_views, progress=_raise_at("ttt", 3, exception), **TUNE)
+            assert random_model.prompts.length == 3
+            assert np.array_equal(random_model.prompts.tokens, earlier.tokens)
+            assert _same_outputs(random_model.infer(*pair, size=SIZE), with_earlier)
+    finally:
+        random_model.clear_prompts()
+
+
+def test_an_interrupted_reconstruct_with_ttt_leaves_the_prompts_as_before(random_model,
+                                                                           synth_views):
+    kw = dict(size=SIZE, niter=5, ttt=True, ttt_epochs=1, max_triplets=4, prompt_length=2,
+              ttt_lr=1e-2, ttt_accum=1)
+    try:
+        # During the tuning, and after it (the prompts are tuned, the alignment is interrupted).
+        for stage, at in (("ttt", 3), ("inference", 1), ("alignment", 2)):
+            with pytest.raises(KeyboardInterrupt):
+                test3r.reconstruct(random_model, synth_views, progress=_raise_at(stage, at), **kw)
+            assert random_model.prompts is None, stage
+        earlier = random_model.tune(synth_views, **{**TUNE, "prompt_length": 3})
+        with pytest.raises(KeyboardInterrupt):
+            test3r.reconstruct(random_model, synth_views, progress=_raise_at("alignment", 2), **kw)
+        assert np.array_equal(random_model.prompts.tokens, earlier.tokens)
+        # A whole call keeps its tuned prompts.
+        scene = test3r.reconstruct(random_model, synth_views, **kw)
+        assert scene.ttt_consistency is not None and random_model.prompts.length == 2
+    finally:
+        random_model.clear_prompts()
+
+
+def test_infer_during_a_tune_in_another_thread_waits_for_the_tuned_prompts(random_model,
+                                                                         synth_views):
+    """One Model, tune in a thread, infer in the main thread while it tunes: infer waits for the
+    tuning to end and returns the output with the tuned prompts (it read the prompts being tuned
+    and gave a different wrong answer each time)."""
+    pair = (synth_views[0], synth_views[1])
+    plain = random_model.infer(*pair, size=SIZE)
+    started = threading.Event()
+    callbacks = []
+
+    def progress(stage, done, total, loss):
+        started.set()
+        time.sleep(0.3)  # the tuning lasts >= 1.2 s: the main thread's infer starts inside it
+        callbacks.append(time.perf_counter())
+
+    tuned = {}
+    worker = threading.Thread(
+        target=lambda: tuned.update(prompts=random_model.tune(synth_views, progress=progress,
+                                                              **TUNE)))
+    try:
+        worker.start()
+        assert started.wait(300)
+        infer_started = time.perf_counter()
+        during = random_model.infer(*pair, size=SIZE)
+        infer_returned = time.perf_counter()
+        worker.join()
+        assert len(callbacks) == tuned["prompts"].num_triplets == 4
+        assert infer_started < callbacks[-1] < infer_returned
+        assert np.array_equal(random_model.prompts.tokens, tuned["prompts"].tokens)
+        assert _same_outputs(during, random_model.infer(*pair, size=SIZE))
+        assert not _same_outputs(during, plain)
+    finally:
+        worker.join()
+        random_model.clear_prompts()
+
+
+def test_a_call_on_the_model_from_its_own_tune_callback_is_an_error(random_model, samples):
+    def infer_inside(stage, done, total, loss):
+        random_model.infer(samples[0], samples[1], size=SIZE)
+
+    with pytest.raises(test3r.Error,
+                       match=r"^Model.infer cannot run inside Model.tune on the same Model"):
+        random_model.tune(samples, progress=infer_inside, **TUNE)
+    assert random_model.prompts is None
+    # A read inside a read is fine: the prompts from a plain reconstruct's callback.
+    seen = []
+    test3r.reconstruct(random_model, samples, size=SIZE, niter=2,
+                       progress=lambda *a: seen.append(random_model.prompts))
+    assert seen and all(p is None for p in seen)
+
+
+def test_two_images_write_a_final_loss_of_zero(random_model, samples, tmp_path):
+    """The pair viewer optimises nothing: its loss is 0 (scene.npz held NaN)."""
+    run_cli("reconstruct", "--random-init", RANDOM_CONFIG, "--dtype", "fp32", "--threads", 1,
+            "--size", SIZE, "--no-viewer", *samples, "--out", tmp_path / "cli")
+    assert np.load(tmp_path / "cli" / "scene.npz")["final_loss"].tolist() == [0.0]
+    scene = test3r.reconstruct(random_model, samples, size=SIZE)
+    assert scene.used_pair_viewer and scene.final_loss == 0.0 and scene.loss_curve == []
+    scene.export(tmp_path / "py", viewer=False)
+    assert np.load(tmp_path / "py" / "scene.npz")["final_loss"].tolist() == [0.0]
+
+
+def test_ctrl_c_stops_an_infer_that_waits_for_a_tune(synth_views):
+    """A real SIGINT while the main thread's infer waits for another thread's tune raises
+    KeyboardInterrupt there; the tune, stopped later by its callback, restores the prompts."""
+    script = f"""
+import os, signal, threading, time, test3r
+model = test3r.Model(random_init={str(RANDOM_CONFIG)!r}, dtype="fp32", threads=1)
+views = {[str(p) for p in synth_views]!r}
+started, stop = threading.Event(), threading.Event()
+def progress(*args):
+    started.set()
+    if stop.is_set():
+        raise RuntimeError("stopped")
+    time.sleep(0.05)
+def work():
+    try:
+        model.tune(views, epochs=10000, prompt_length=2, size={SIZE}, progress=progress)
+    except RuntimeError:
+        pass
+worker = threading.Thread(target=work)
+worker.start()
+started.wait()
+threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+start = time.perf_counter()
+try:
+    model.infer(views[0], views[1], size={SIZE})
+except KeyboardInterrupt:
+    print(f"interrupted after {{time.perf_counter() - start:.1f}} s")
+stop.set()
+worker.join()
+print("prompts after the stopped tune:", model.prompts)
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "interrupted after" in r.stdout, r.stdout + r.stderr
+    assert "prompts after the stopped tune: None" in r.stdout, r.stdout
     print(r.stdout.strip())
