@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -69,6 +70,8 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
   WriteFileAtomic(dir + "/huge.png", huge + std::string(28, '\0'));
   WriteFileAtomic(dir + "/anim.gif",
                   std::string("GIF89a\x01\0\x01\0\0\0\0!\xff\x0bNETSCAPE2.0", 27));
+  // A valid 1x1 PNG: smaller than one 16x16 patch (it gave a scene of 0 points with exit 0).
+  ASSERT_TRUE(cv::imwrite(dir + "/tiny.png", cv::Mat(1, 1, CV_8UC3, cv::Scalar(10, 200, 30))));
 
   const std::string model = "--random-init " + small_config + " --threads 1 ";
   const std::string pair = " {D}/a.png {D}/b.png ";
@@ -140,6 +143,14 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
        "100000:complete"},
       {"synth --antialias 0", "synth --out {D}/out --antialias 0", "--antialias 0"},
       {"demo --views 1", "demo --out {D}/out --views 1", "--views 1"},
+      {"1x1 image", "reconstruct " + model + "{D}/a.png {D}/tiny.png --out {D}/out",
+       "image {D}/tiny.png (1x1): smaller than one 16x16 patch"},
+      {"--viewer-points 0", "reconstruct " + model + pair + "--viewer-points 0 --out {D}/out",
+       "--viewer-points 0: must be in [1, "},
+      {"demo --viewer-points 0", "demo --out {D}/out --viewer-points 0", "--viewer-points 0"},
+      {"--save-pairs onto an existing file",
+       "reconstruct " + model + pair + "--save-pairs {D}/afile --out {D}/out",
+       "--save-pairs {D}/afile: the file exists: pass --overwrite to replace it"},
   };
   for (const BadInput& c : cases) {
     SCOPED_TRACE(c.name);
@@ -148,6 +159,7 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
     EXPECT_NE(r.rc, -1) << "killed by a signal";
     EXPECT_FALSE(fs::exists(dir + "/out")) << "an output was written";
   }
+  EXPECT_EQ(ReadFile(dir + "/afile"), "x");  // --save-pairs did not replace it
   fs::remove_all(dir);
 }
 

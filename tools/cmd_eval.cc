@@ -1,12 +1,14 @@
 // test3r eval: the paper's evaluations (Table 1: 3D reconstruction on 7Scenes / NRGBD / synthetic
 // scenes; Table 2: multi-view depth on DTU / ETH3D) for a model, scene by scene.
 
+#include <filesystem>
 #include <iostream>
 #include <memory>
 
 #include "alignment_flags.h"
 #include "commands.h"
 #include "runtime_flags.h"
+#include "test3r/eval/datasets.h"
 #include "test3r/eval/model_eval.h"
 #include "test3r/util/error.h"
 
@@ -22,7 +24,24 @@ struct EvalArgs {
   bool ttt = false;
   ttt::TuneRequest tune;
   std::string shard = "0/1";
+  bool overwrite = false;
 };
+
+// The files of an earlier evaluation in OUT/<dataset>/ (a user's tables among them) are continued
+// with --resume or replaced with --overwrite, never silently.
+void CheckEarlierEvaluation(const eval::EvalOptions& o, bool overwrite) {
+  namespace fs = std::filesystem;
+  if (o.out_dir.empty() || o.resume || overwrite) return;
+  const fs::path dir = fs::path(o.out_dir) / eval::DatasetName(o.dataset);
+  for (const char* name :
+       {"results.csv", "summary.json", "table.txt", "run.json", "timings.csv", "scenes"}) {
+    std::error_code ec;
+    if (fs::exists(dir / name, ec))
+      Fail("eval: ", (dir / name).string(),
+           " exists (an earlier evaluation): pass --resume to continue it or --overwrite to "
+           "replace it");
+  }
+}
 
 void RunEval(EvalArgs& a) {
   eval::EvalOptions& o = a.options;
@@ -30,6 +49,7 @@ void RunEval(EvalArgs& a) {
   o.shard = eval::ParseShard(a.shard);
   if (a.ttt) a.model.recon.ttt = a.tune.Resolve();
   a.model.Validate(o);
+  CheckEarlierEvaluation(o, a.overwrite);
   if (a.ttt)
     std::cout << "Test3R: lr " << a.model.Tuning(o.dataset).lr << ", " << a.model.recon.ttt->epochs
               << " epoch(s)\n";
@@ -71,7 +91,10 @@ void RegisterEval(CLI::App& app) {
   AddAlignmentFlags(*cmd, &r, nullptr);
   AddOptions(*cmd,
              {{"shard", &args->shard, "K/N: only scenes K, K+N, K+2N, ... (eval-merge joins)"},
-              {"ttt", &args->ttt, "Test3R: tune fresh prompts on every scene before inference"}});
+              {"ttt", &args->ttt, "Test3R: tune fresh prompts on every scene before inference"},
+              {"overwrite", &args->overwrite,
+               "replace the files of an earlier evaluation in --out/<dataset>/ (without it or "
+               "--resume such a folder is refused)"}});
   AddOptions(*cmd, ttt::TuneOptionTable(&args->tune), "ttt-");
   cmd->callback([args, cmd] {
     args->model.paper_lr = cmd->count("--ttt-lr") == 0;

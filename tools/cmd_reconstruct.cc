@@ -1,5 +1,6 @@
 // test3r reconstruct: photos -> pairwise inference -> global alignment -> exports.
 
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -29,6 +30,25 @@ struct ReconstructArgs {
   ttt::TuneRequest tune;
 };
 
+// True when `file`'s folder is `out` (compared after resolving both as far as they exist): such a
+// file may be given before `out` exists, which the run creates.
+bool DirectlyInside(const std::string& file, const std::string& out) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path dir = fs::weakly_canonical(fs::absolute(file, ec).parent_path(), ec);
+  const fs::path folder = fs::weakly_canonical(fs::absolute(out, ec), ec);
+  return !ec && dir == folder;
+}
+
+// Creates the folder of an output file when it is missing (the output folder, see DirectlyInside).
+void CreateFolderOf(const std::string& file, const std::string& flag) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path dir = fs::absolute(file, ec).parent_path();
+  if (!ec) fs::create_directories(dir, ec);
+  if (ec) Fail(flag, " ", file, ": cannot create ", dir.string(), ": ", ec.message());
+}
+
 void RunReconstruct(ReconstructArgs& a) {
   recon::ReconstructOptions& o = a.options;
   if (a.ttt && !a.source.prompts.empty()) Fail("give --ttt or --load-prompts, not both");
@@ -43,12 +63,19 @@ void RunReconstruct(ReconstructArgs& a) {
   std::vector<std::string> inputs = a.source.Files();
   inputs.insert(inputs.end(), paths.begin(), paths.end());
   exporter::CheckSceneFolder(a.out, a.alignment.exports.overwrite, inputs);
+  std::error_code ec;
   for (const auto& [file, flag] :
        {std::pair{a.save_pairs, "--save-pairs"}, std::pair{a.save_prompts, "--save-prompts"}}) {
     if (file.empty()) continue;
-    CheckOutputFile(file, flag);
+    // A file in OUT before OUT exists: CheckSceneFolder has checked that OUT can be created.
+    if (std::filesystem::exists(a.out, ec) || !DirectlyInside(file, a.out))
+      CheckOutputFile(file, flag);
     CheckNotAnInput(file, inputs, flag);
   }
+  // Not part of OUT's record: an existing file is replaced only when asked.
+  if (!a.save_pairs.empty() && std::filesystem::exists(a.save_pairs, ec) &&
+      !a.alignment.exports.overwrite)
+    Fail("--save-pairs ", a.save_pairs, ": the file exists: pass --overwrite to replace it");
   const Stopwatch load_time;
   model::Dust3r net = MakeModel(a.source, a.runtime);
   std::cout << "runtime: " << model::DescribeRuntime(a.runtime) << "\n";
@@ -65,6 +92,7 @@ void RunReconstruct(ReconstructArgs& a) {
     EndBar(&infer_bar);
     std::cout << recon::DescribeInference(r, o, paths.size());
     if (!a.save_pairs.empty()) {
+      CreateFolderOf(a.save_pairs, "--save-pairs");
       recon::SavePairs(a.save_pairs, r.predictions, r.images, a.save_pairs_images);
       std::cout << "saved the pair predictions to " << a.save_pairs << "\n";
     }
@@ -74,6 +102,7 @@ void RunReconstruct(ReconstructArgs& a) {
   EndBar(&align_bar);
   std::cout << recon::DescribeScene(r.scene, r.used_pair_viewer);
   if (!a.save_prompts.empty()) {
+    CreateFolderOf(a.save_prompts, "--save-prompts");
     model::SavePrompts(a.save_prompts, r.tuning->prompts);
     std::cout << "wrote the tuned prompts to " << a.save_prompts << "\n";
   }
@@ -106,7 +135,8 @@ void RegisterReconstruct(CLI::App& app) {
   AddOptions(*cmd, recon::PairingOptionTable(&o));
   AddAlignmentFlags(*cmd, &o, &args->alignment);
   AddOptions(*cmd, {{"save-pairs", &args->save_pairs,
-                     "also store every pair's prediction in this .safetensors (for test3r align)"},
+                     "also store every pair's prediction in this .safetensors (for test3r align; "
+                     "an existing file only with --overwrite)"},
                     {"save-pairs-images", &args->save_pairs_images,
                      "store the images' pixels in the --save-pairs file too"},
                     {"ttt", &args->ttt,

@@ -226,6 +226,38 @@ TEST_F(CliTest, EvalShardsInTwoProcessesMergeIntoTheWholeRun) {
   EXPECT_EQ(Tables(dir_ + "/merged"), Tables(dir_ + "/whole"));
 }
 
+// An earlier evaluation's files in OUT/<dataset>/ (or a user's results.csv there) are continued
+// with --resume or replaced with --overwrite, never silently: without either, one line naming the
+// file and nothing changed.
+TEST_F(CliTest, EvalRefusesToReplaceAnEarlierEvaluationWithoutOverwrite) {
+  TEST3R_REQUIRE_CLI();
+  const std::string eval = SynthAndEvalArgs(dir_, 1);
+  const std::string results = dir_ + "/out/synthetic/results.csv";
+  fs::create_directories(dir_ + "/out/synthetic");
+  WriteFileAtomic(results, "a user's table\n");
+  ExpectOneLineError(RunCli(eval + "--out " + dir_ + "/out"),
+                     "eval: " + results +
+                         " exists (an earlier evaluation): pass --resume to continue it or "
+                         "--overwrite to replace it");
+  EXPECT_EQ(ReadFile(results), "a user's table\n");
+  EXPECT_FALSE(fs::exists(dir_ + "/out/synthetic/run.json"));
+
+  CliResult r = RunCli(eval + "--out " + dir_ + "/out --overwrite");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(ReadFile(results).rfind("scene,views,", 0), 0u) << ReadFile(results);
+  const std::string tables = Tables(dir_ + "/out");
+  // A rerun of a complete evaluation: refused (naming the first of its files), resumed, replaced.
+  ExpectOneLineError(RunCli(eval + "--out " + dir_ + "/out"), results + " exists");
+  r = RunCli(eval + "--out " + dir_ + "/out --resume");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.err.find("skipped (done)"), std::string::npos) << r.err;
+  EXPECT_EQ(Tables(dir_ + "/out"), tables);
+  // Only the scene files of a killed run: refused as well.
+  fs::create_directories(dir_ + "/cut/synthetic/scenes");
+  ExpectOneLineError(RunCli(eval + "--out " + dir_ + "/cut"),
+                     dir_ + "/cut/synthetic/scenes exists");
+}
+
 TEST_F(CliTest, BadShardsAndMergeRefusalsAreOneLineErrors) {
   TEST3R_REQUIRE_CLI();
   const std::string eval = SynthAndEvalArgs(dir_, 2);

@@ -279,6 +279,51 @@ TEST_F(ReconstructCli, ARerunNeedsOverwriteAndLeavesNoStaleFiles) {
     EXPECT_EQ(entry.path().filename().string().rfind(".test3r-unfinished", 0), std::string::npos);
 }
 
+// --save-pairs OUT/pairs.safetensors is valid before OUT exists (the run creates OUT); an existing
+// file that is not an input is replaced only with --overwrite.
+TEST_F(ReconstructCli, SavePairsIntoANewOutAndOverAFileOnlyWithOverwrite) {
+  const std::string out = dir_ + "/new_out";
+  const std::string run = Base() + Images() + " --niter 2 --no-viewer ";
+  CliResult r = RunCli(run + "--save-pairs " + out + "/pairs.safetensors --out " + out);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_TRUE(fs::exists(out + "/scene.npz"));
+  EXPECT_EQ(test3r::io::LoadSafetensors(out + "/pairs.safetensors").tensors.count("edges"), 1u);
+  // The same spelled through a folder that does not exist yet either is still refused.
+  ExpectOneLineError(
+      RunCli(run + "--save-pairs " + dir_ + "/none/p.safetensors --out " + dir_ + "/o1"),
+      "--save-pairs " + dir_ + "/none/p.safetensors: no directory");
+  EXPECT_FALSE(fs::exists(dir_ + "/o1"));
+
+  const std::string mine = dir_ + "/mine.safetensors";
+  test3r::WriteFileAtomic(mine, "a user's file");
+  ExpectOneLineError(RunCli(run + "--save-pairs " + mine + " --out " + dir_ + "/o2"),
+                     "--save-pairs " + mine + ": the file exists: pass --overwrite");
+  EXPECT_EQ(test3r::ReadFile(mine), "a user's file");
+  EXPECT_FALSE(fs::exists(dir_ + "/o2"));
+  r = RunCli(run + "--save-pairs " + mine + " --overwrite --out " + dir_ + "/o2");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(test3r::io::LoadSafetensors(mine).metadata.count("format"), 1u);
+  // A rerun into the folder it saved the pairs in: with --overwrite only.
+  ExpectOneLineError(RunCli(run + "--save-pairs " + out + "/pairs.safetensors --out " + out),
+                     "--overwrite");
+  r = RunCli(run + "--save-pairs " + out + "/pairs.safetensors --overwrite --out " + out);
+  EXPECT_EQ(r.rc, 0) << r.err;
+}
+
+// Two images take the pair viewer: nothing is optimised and the loss written is 0, not NaN
+// (cameras.json held null; scene.npz, read by the Python suite, held NaN).
+TEST_F(ReconstructCli, TwoImagesWriteAFinalLossOfZero) {
+  const std::string out = dir_ + "/two";
+  const CliResult r =
+      RunCli(Base() + dir_ + "/img/v0.png " + dir_ + "/img/v1.png --no-viewer --out " + out);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("pair viewer"), std::string::npos) << r.out;
+  const nlohmann::json cams = Cameras(out);
+  EXPECT_TRUE(cams["pair_viewer"].get<bool>());
+  ASSERT_TRUE(cams["final_loss"].is_number()) << cams["final_loss"];
+  EXPECT_EQ(cams["final_loss"].get<double>(), 0.0);
+}
+
 TEST_F(ReconstructCli, HelpShowsTheDefaults) {
   const CliResult r = RunCli("reconstruct --help");
   EXPECT_EQ(r.rc, 0);

@@ -243,7 +243,7 @@ OptionTable DemoOptionTable(DemoOptions* o) {
           {"style", &o->style, "scene style (mixed is the training style)"},
           OptionSpec{"views", &o->views, "views of the scene"}.Range(2, 64),
           OptionSpec{"viewer-points", &o->viewer_points, "at most this many points per page scene"}
-              .Range(0, exporter::kMaxViewerPoints)};
+              .Range(1, exporter::kMaxViewerPoints)};
 }
 
 DemoHooks TextHooks(const DemoOptions& o, std::ostream& out, std::ostream& err) {
