@@ -134,7 +134,7 @@ def reconstruct(
     model: Model,
     images: Union[PathLike, Sequence[ImageInput]],
     size: Optional[int] = None,
-    scene_graph: str = "complete",
+    scene_graph: str = "auto",
     niter: int = 300,
     schedule: str = "cosine",
     lr: float = 0.01,

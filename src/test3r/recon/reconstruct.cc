@@ -160,7 +160,7 @@ nlohmann::json DescribeRun(const ReconstructResult& r, const ReconstructOptions&
         std::to_string(r.images[0].width) + "x" + std::to_string(r.images[0].height);
   }
   j["pairs"] = r.pairs.size();
-  j["scene graph"] = o.scene_graph;
+  j["scene graph"] = r.scene_graph.empty() ? o.scene_graph : r.scene_graph;
   if (r.used_pair_viewer) {
     j["alignment"] = "pair viewer";
   } else {
@@ -187,6 +187,32 @@ nlohmann::json DescribeRun(const ReconstructResult& r, const ReconstructOptions&
   return j;
 }
 
+namespace {
+
+// The pairs of the result's (resolved) scene graph, symmetrised; errors name --scene-graph.
+std::vector<align::Edge> MakeScenePairs(const ReconstructResult& r, const ReconstructOptions& o,
+                                        const align::ImageSimilarity* similarity) {
+  std::vector<align::Edge> pairs;
+  try {
+    pairs =
+        align::MakePairs(static_cast<int>(r.images.size()), r.scene_graph, true, "", similarity);
+  } catch (const OptionError&) {
+    throw;
+  } catch (const Error& e) {
+    FailOption("scene_graph", o.scene_graph, e.what());
+  }
+  if (pairs.empty()) FailOption("scene_graph", o.scene_graph, "gives no pairs");
+  // Upstream's cyclic windows as wide as the scene pair an image with itself, which the
+  // alignment cannot use.
+  for (const align::Edge& e : pairs)
+    if (e.first == e.second)
+      FailOption("scene_graph", o.scene_graph, "pairs image ", e.first, " with itself on ",
+                 r.images.size(), " images (use a window smaller than the number of images)");
+  return pairs;
+}
+
+}  // namespace
+
 ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const ReconstructOptions& o,
                               const ReconstructHooks& hooks) {
   o.Validate();
@@ -209,20 +235,10 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
       input.images = LoadImages(input.paths, NetworkInput((*net)->config(), o.size, o.square_ok));
     if (input.images.size() == 1) input.images.push_back(input.images[0]);  // as upstream
     r.images = std::move(input.images);
-    try {
-      r.pairs = align::MakePairs(static_cast<int>(r.images.size()), o.scene_graph, true);
-    } catch (const OptionError&) {
-      throw;
-    } catch (const Error& e) {
-      FailOption("scene_graph", o.scene_graph, e.what());
-    }
-    if (r.pairs.empty()) FailOption("scene_graph", o.scene_graph, "gives no pairs");
-    // Upstream's cyclic windows as wide as the scene pair an image with itself, which the
-    // alignment cannot use.
-    for (const align::Edge& e : r.pairs)
-      if (e.first == e.second)
-        FailOption("scene_graph", o.scene_graph, "pairs image ", e.first, " with itself on ",
-                   r.images.size(), " images (use a window smaller than the number of images)");
+    r.scene_graph = align::ResolveSceneGraph(o.scene_graph, static_cast<int>(r.images.size()));
+    // A retrieval graph needs the encodings: its pairs are made once the network has run on the
+    // images, after every other input check.
+    if (!align::NeedsSimilarity(r.scene_graph)) r.pairs = MakeScenePairs(r, o, nullptr);
   }
   r.seconds.load = Since(start);
   // Everything about the inputs is checked before the network runs.
@@ -238,21 +254,39 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
 
   if (!input.predictions) {
     model::Dust3r& model = *net;
+    std::vector<at::Tensor> tensors;
+    for (const auto& im : r.images) tensors.push_back(im.tensor);
+    // The retrieval graph's encodings are those of the inference when no tuning comes between.
+    std::vector<model::Encoded> encoded;
+    start = Clock::now();
+    if (r.pairs.empty()) {
+      encoded = EncodeImages(model, tensors, o.inference, &r.inference);
+      const align::ImageSimilarity similarity = ImageSimilarities(encoded);
+      r.pairs = MakeScenePairs(r, o, &similarity);
+      if (o.ttt) encoded.clear();
+    }
+    r.seconds.inference = Since(start);
+
     start = Clock::now();
     if (o.ttt) {
       const c10::Device device = model::ModelDevice(model);
-      std::vector<at::Tensor> tensors;
-      for (const auto& im : r.images) tensors.push_back(im.tensor.to(device));
-      r.tuning = ttt::Tune(model, tensors, *o.ttt, hooks.ttt_progress);
+      std::vector<at::Tensor> on_device;
+      for (const auto& im : r.images) on_device.push_back(im.tensor.to(device));
+      ttt::TuneOptions tune = *o.ttt;
+      // A sparse graph's triplets come from the graph (both sources adjacent to ref); the
+      // complete graph keeps the paper's rule.
+      if (r.scene_graph != "complete")
+        tune.triplets.neighbours = align::Neighbours(static_cast<int>(r.images.size()), r.pairs);
+      r.tuning = ttt::Tune(model, on_device, tune, hooks.ttt_progress);
     }
     r.seconds.ttt = Since(start);
 
     start = Clock::now();
-    std::vector<at::Tensor> tensors;
-    for (const auto& im : r.images) tensors.push_back(im.tensor);
-    r.predictions =
-        InferPairs(model, tensors, r.pairs, o.inference, &r.inference, hooks.inference_progress);
-    r.seconds.inference = Since(start);
+    r.predictions = encoded.empty() ? InferPairs(model, tensors, r.pairs, o.inference, &r.inference,
+                                                 hooks.inference_progress)
+                                    : DecodePairs(model, encoded, r.pairs, o.inference,
+                                                  &r.inference, hooks.inference_progress);
+    r.seconds.inference += Since(start);
     if (hooks.after_inference) hooks.after_inference(r);
   }
 
@@ -300,7 +334,9 @@ OptionTable AlignmentOptionTable(ReconstructOptions* o, bool scene) {
 
 OptionTable PairingOptionTable(ReconstructOptions* o) {
   return {{"scene-graph", &o->scene_graph,
-           "complete, swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I", "scene_graph"},
+           "auto (complete up to 16 images, else swin-2-noncyclic+retrieval-4), complete, "
+           "swin-K[-noncyclic], logwin-K[-noncyclic], oneref-I, retrieval-K, A+B (union)",
+           "scene_graph"},
           OptionSpec{"batch-size", &o->inference.batch_size, "pairs per decoder batch",
                      "inference.batch_size"}
               .Range(1, 1024)};
@@ -334,10 +370,11 @@ std::string DescribeInference(const ReconstructResult& r, const ReconstructOptio
     s << ", mixed sizes (pairs run one at a time)\n";
   for (size_t k = 0; k < r.focal_notes.size() && k < inputs; ++k) s << r.focal_notes[k] << "\n";
   if (r.tuning) s << ttt::DescribeTuning(*r.tuning, *o.ttt);
-  s << "pairs: " << r.pairs.size() << " (" << o.scene_graph << ", symmetrised); encoder ran "
-    << r.inference.images_encoded << " images in " << r.inference.encoder_batches
-    << " batches, decoder " << r.inference.pairs_decoded << " pairs in "
-    << r.inference.decoder_batches << " batches\n";
+  s << "pairs: " << r.pairs.size() << " (" << r.scene_graph
+    << (r.scene_graph != o.scene_graph ? " for " + o.scene_graph : std::string())
+    << ", symmetrised); encoder ran " << r.inference.images_encoded << " images in "
+    << r.inference.encoder_batches << " batches, decoder " << r.inference.pairs_decoded
+    << " pairs in " << r.inference.decoder_batches << " batches\n";
   return s.str();
 }
 

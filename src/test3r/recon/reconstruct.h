@@ -27,11 +27,11 @@ namespace test3r::recon {
 
 // The defaults of every stage (upstream's demo + inference + global_aligner); the CLI prints them.
 struct ReconstructOptions {
-  int size = 0;                          // network input: 0 = the model's own (ModelConfig::Input)
-  bool square_ok = false;                // keep square images square (upstream square_ok)
-  std::string scene_graph = "complete";  // align::MakePairs; always symmetrised
-  InferenceOptions inference;            // batch_size 8
-  align::GlobalAlignOptions align;       // niter 300, lr 0.01, cosine, min_conf_thr 3, mst, ...
+  int size = 0;                      // network input: 0 = the model's own (ModelConfig::Input)
+  bool square_ok = false;            // keep square images square (upstream square_ok)
+  std::string scene_graph = "auto";  // align::MakePairs (auto: ResolveSceneGraph); symmetrised
+  InferenceOptions inference;        // batch_size 8
+  align::GlobalAlignOptions align;   // niter 300, lr 0.01, cosine, min_conf_thr 3, mst, ...
   // Use the pair viewer (no optimisation) for two images, as the demo does; it is skipped when
   // poses or focals are known (the optimiser is the one that uses them).
   bool pair_viewer_for_two = true;
@@ -91,6 +91,7 @@ struct StageSeconds {
 struct ReconstructResult {
   align::Scene scene;                // on the model's device
   std::vector<image::Image> images;  // one per scene image (a single input image appears twice)
+  std::string scene_graph;           // the graph made (options.scene_graph with "auto" resolved)
   std::vector<align::Edge> pairs;
   align::PairPredictions predictions;  // what the network predicted for every pair
   InferenceStats inference;

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
@@ -90,6 +91,51 @@ TEST(Reconstruct, LoneImageIsDuplicatedAndUsesThePairViewer) {
   EXPECT_EQ(r.inference.images_encoded, 1);
   EXPECT_TRUE(r.used_pair_viewer);
   EXPECT_EQ(r.scene.focals.size(0), 2);
+}
+
+// Above kAutoCompleteMaxImages images the default graph is sparse and connected, its retrieval
+// edges come from the encodings the inference then reuses (each image encoded once), and
+// Test3R's triplets come from the graph.
+TEST(Reconstruct, AutoGraphIsSparseAboveTheThresholdAndEncodesOnce) {
+  at::set_num_threads(1);
+  model::Dust3r net = model::RandomModel(model::ReadConfigFile(SmallConfig()), 3);
+  const int n = align::kAutoCompleteMaxImages + 1;
+  std::vector<image::Image> images;
+  for (int i = 0; i < n; ++i)
+    images.push_back(image::PreprocessRgb(Picture(64, 48, i), NetworkInput(net->config(), 224)));
+  ReconstructOptions opt;
+  opt.size = 224;
+  opt.align.niter = 2;
+  const ReconstructResult r = Reconstruct(&net, {{}, images, {}}, opt);
+  EXPECT_EQ(r.scene_graph, align::kAutoSparseGraph);
+  EXPECT_TRUE(align::IsConnected(n, r.pairs));
+  EXPECT_LT(r.pairs.size(), static_cast<size_t>(n * (n - 1) / 2));
+  EXPECT_EQ(r.inference.images_encoded, n);
+  EXPECT_EQ(r.inference.pairs_decoded, static_cast<int>(r.pairs.size()));
+  // The sequence window is in the graph whatever the (random) descriptors say.
+  const auto adjacent = align::Neighbours(n, r.pairs);
+  for (int i = 0; i + 2 < n; ++i) {
+    EXPECT_TRUE(std::count(adjacent[i].begin(), adjacent[i].end(), i + 1)) << i;
+    EXPECT_TRUE(std::count(adjacent[i].begin(), adjacent[i].end(), i + 2)) << i;
+  }
+  // The same inputs give the same graph.
+  opt.align.niter = 0;
+  EXPECT_EQ(Reconstruct(&net, {{}, images, {}}, opt).pairs, r.pairs);
+
+  opt.ttt = ttt::TuneOptions();
+  opt.ttt->prompt_length = 2;
+  opt.ttt->triplets.max_triplets = 6;
+  opt.ttt->report_consistency = false;
+  const ReconstructResult tuned = Reconstruct(&net, {{}, images, {}}, opt);
+  ASSERT_TRUE(tuned.tuning.has_value());
+  EXPECT_EQ(tuned.tuning->num_triplets, 6);
+  for (const ttt::Triplet& t : tuned.tuning->triplets) {
+    EXPECT_TRUE(std::count(adjacent[t.ref].begin(), adjacent[t.ref].end(), t.src1));
+    EXPECT_TRUE(std::count(adjacent[t.ref].begin(), adjacent[t.ref].end(), t.src2));
+    EXPECT_NE(t.src1, t.src2);
+  }
+  // The retrieval pass ran before the prompts were tuned, so the inference encodes again.
+  EXPECT_EQ(tuned.inference.images_encoded, 2 * n);
 }
 
 TEST(Reconstruct, LoadImagesNamesTheMissingFile) {

@@ -199,9 +199,15 @@ OptionTable TuneOptionTable(TuneRequest* r) {
        "low (recompute activations in backward: about a quarter of the memory, one more forward "
        "per step) or fast (keep them)",
        "ttt.memory"},
-      OptionSpec{"max-triplets", &o.triplets.max_triplets, "cap on (ref, src1, src2) triplets",
+      OptionSpec{"max-triplets", &o.triplets.max_triplets,
+                 "hard cap on (ref, src1, src2) triplets (the paper's rule draws this many)",
                  "ttt.max_triplets"}
           .Range(1, 1000000),
+      OptionSpec{"triplets-per-image", &o.triplets.per_image,
+                 "a sparse scene graph's budget: this many triplets per image, both sources "
+                 "adjacent to ref (the complete graph keeps the paper's rule)",
+                 "ttt.per_image"}
+          .Range(1, 10000),
       {"distinct-sources", &o.triplets.distinct_sources, "drop triplets with src1 == src2"},
       OptionSpec{"seed", &o.triplets.seed, "seed of the triplet subset and shuffles", "ttt.seed"}
           .Prefixable()
