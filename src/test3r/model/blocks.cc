@@ -104,8 +104,10 @@ at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
                                      const at::Tensor& v) {
   const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
   auto attend = [&] {
-    return UsesFusedAttention(q, k, v) ? FusedAttention(q, k, v, scale)
-                                       : UnfusedAttention(q, k, v, scale);
+    if (!UsesFusedAttention(q, k, v)) return UnfusedAttention(q, k, v, scale);
+    // Named in profiles (bench --trace), which otherwise see no op for the fused kernel.
+    RECORD_FUNCTION("test3r::fused_attention", std::vector<c10::IValue>({q, k, v}));
+    return FusedAttention(q, k, v, scale);
   };
   AttentionStats* stats = installed_attention_stats;
   if (stats == nullptr) return attend();

@@ -237,8 +237,20 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
     r.ttt = TimeTttStep(net, options.height, options.width, options.prompt_length, options.iters);
   if (!options.trace_path.empty()) {
     WriteFileAtomic(options.trace_path, [&](const std::string& tmp) {
+      // Exactly one pair (encoder of both images, decoder, both heads), so that the op table
+      // compares with upstream's profile of one model(view1, view2).
+      const at::Tensor pair = torch::rand({2, 3, options.height, options.width},
+                                          torch::TensorOptions().device(model::ModelDevice(net))) *
+                                  2 -
+                              1;
       torch::autograd::profiler::RecordProfile profile(tmp);  // written when it goes out of scope
-      TimePair(net, options.height, options.width, 1);
+      {
+        torch::NoGradGuard no_grad;
+        const model::Encoded both = net->encode(pair);
+        const model::Decoded d = net->decode(both.Slice(0, 1), both.Slice(1, 2));
+        net->head(1, d.view1, options.height, options.width);
+        net->head(2, d.view2, options.height, options.width);
+      }
       if (options.ttt) RunOneTttStep(net, options.height, options.width);
     });
   }
