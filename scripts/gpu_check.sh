@@ -4,7 +4,8 @@
 # machine). It builds the core (network, prompts, Test3R, alignment optimiser) and its tests
 # against that PyTorch's LibTorch, then runs, on the GPU: the CUDA tests (pair, Test3R tuning and
 # alignment against the CPU) and the network/Test3R/alignment parity tests against the upstream
-# fixtures. It fails at its first GPU step with "no CUDA device" where none is visible.
+# fixtures. It fails at its first GPU step, after the configure and before the build, with
+# "no CUDA device" where none is visible.
 #
 #   scripts/gpu_check.sh --prepare   on a Debian machine first: puts what the GPU machine lacks in
 #                                    .gpu-deps/ (ignored): nlohmann-json's headers and GoogleTest's
@@ -45,14 +46,17 @@ step "the core against $TORCH_DIR"
 cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release -DTEST3R_CORE_ONLY=ON \
   -DCMAKE_PREFIX_PATH="$TORCH_DIR;$TORCH_DIR/share/cmake;$PWD/$DEPS/root/usr;$PWD/$DEPS/gtest" \
   -DTEST3R_EXPECT_TORCH_DIR="$TORCH_DIR" >/dev/null
-cmake --build build-gpu -j "$(nproc)"
 
+# Everything up to here (the Python's torch, the unpacked dependencies, GoogleTest, the configure
+# against the CUDA LibTorch) runs on any machine; the build and the tests only where a GPU is.
 step "first GPU step"
 if ! $PY -c 'import sys, torch; sys.exit(0 if torch.cuda.is_available() else 1)'; then
-  echo "gpu_check: no CUDA device (torch.cuda.is_available() is False): the build above is what this machine can check"
+  echo "gpu_check: no CUDA device (torch.cuda.is_available() is False); configured build-gpu/, built nothing"
   exit 1
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
+step "building the core"
+cmake --build build-gpu -j "$(nproc)"
 export TEST3R_SHARED="$PWD/$DEPS/shared"
 (cd build-gpu && ctest --output-on-failure -j 4 --timeout 300 -R "Cuda|Parity|Fixture|GaFixture")
 step "done in $((SECONDS - start)) s"
