@@ -37,6 +37,11 @@ done
 for tree in $T3R_TREES; do
   [ -x "$tree/test3r" ] && t3r "$tree" --size 512 > "$OUT/test3r_$(label "$tree")_512.json"
 done
+# Op-by-op: upstream's profiler table and ours (self time per op) of one 512 pair each.
+/usr/bin/python3 "$BENCH" --sizes 512 --no-ttt --profile "$OUT/upstream_1.13_512_profile.txt" \
+  > /dev/null
+t3r build --size 512 --trace "$OUT/test3r_512_trace.json" > /dev/null
+python3 scripts/trace_table.py "$OUT/test3r_512_trace.json" > "$OUT/test3r_1.13_512_profile.txt"
 # The network's stages and attention alone on both builds (Google Benchmark, the same code).
 for tree in build build-torch2; do
   [ -x "$tree/test3r_bench" ] || continue

@@ -43,8 +43,28 @@ cmake -S "$DEPS/root/usr/src/googletest" -B "$DEPS/gtest-build" -G Ninja -DCMAKE
 cmake --build "$DEPS/gtest-build" --target install >/dev/null
 
 step "the core against $TORCH_DIR"
+# The CUDA LibTorch's CMake config wants a CUDA toolkit: nvcc on PATH, or else the nvidia-*
+# wheels beside that torch, given /usr/local/cuda's layout by a folder of links (as
+# scripts/libtorch_pip.sh does).
+if command -v nvcc >/dev/null; then
+  CUDA_ROOT=$(dirname "$(dirname "$(command -v nvcc)")")
+else
+  cu=$($PY -c 'import glob, nvidia, os; print(next(iter(sorted(glob.glob(os.path.join(nvidia.__path__[0], "cu*", "bin", "nvcc")))), ""))' 2>/dev/null || true)
+  [ -n "$cu" ] || { echo "gpu_check: no CUDA toolkit (no nvcc on PATH, none in the nvidia wheels of $PY)"; exit 2; }
+  cu=$(dirname "$(dirname "$cu")")
+  CUDA_ROOT="$PWD/$DEPS/cuda"
+  rm -rf "$CUDA_ROOT" && mkdir -p "$CUDA_ROOT/lib"
+  for d in bin include nvvm; do [ -e "$cu/$d" ] && ln -s "$cu/$d" "$CUDA_ROOT/$d"; done
+  for f in "$cu"/lib/*; do
+    ln -s "$f" "$CUDA_ROOT/lib/"
+    case "$f" in *.so.*) b=$(basename "$f"); ln -sf "$f" "$CUDA_ROOT/lib/${b%%.so.*}.so" ;; esac
+  done
+  ln -s lib "$CUDA_ROOT/lib64"
+fi
+echo "gpu_check: CUDA toolkit $CUDA_ROOT"
 cmake -S . -B build-gpu -G Ninja -DCMAKE_BUILD_TYPE=Release -DTEST3R_CORE_ONLY=ON \
   -DCMAKE_PREFIX_PATH="$TORCH_DIR;$TORCH_DIR/share/cmake;$PWD/$DEPS/root/usr;$PWD/$DEPS/gtest" \
+  -DCUDA_TOOLKIT_ROOT_DIR="$CUDA_ROOT" -DCMAKE_CUDA_COMPILER="$CUDA_ROOT/bin/nvcc" \
   -DTEST3R_EXPECT_TORCH_DIR="$TORCH_DIR" >/dev/null
 
 # Everything up to here (the Python's torch, the unpacked dependencies, GoogleTest, the configure
