@@ -246,7 +246,8 @@ TEST(Triplets, FromTheSceneGraphBothSourcesAdjacentAndLinearBudget) {
   TripletOptions o;
   o.neighbours = window(6);
   const std::vector<Triplet> a = MakeTriplets(6, o), b = MakeTriplets(6, o);
-  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].src1 * 10 + a[i].src2, b[i].src1 * 10 + b[i].src2);
+  for (size_t i = 0; i < a.size(); ++i)
+    EXPECT_EQ(a[i].src1 * 10 + a[i].src2, b[i].src1 * 10 + b[i].src2);
   o.neighbours = {{1}, {0}};  // no image has two neighbours
   EXPECT_THROW(MakeTriplets(2, o), Error);
   o.neighbours = window(6);
