@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <set>
 
 #include "test3r/util/error.h"
@@ -108,6 +109,15 @@ class PySetOfPairs {
   size_t fill_ = 0;
 };
 
+// The integer that the whole of `field` spells (strtol's syntax), or none.
+std::optional<long> WholeInteger(const std::string& field) {
+  if (field.empty()) return std::nullopt;
+  char* stop = nullptr;
+  const long value = std::strtol(field.c_str(), &stop, 10);
+  if (*stop != '\0') return std::nullopt;
+  return value;
+}
+
 // int(scene_graph.split('-')[1]) with upstream's fallback to `fallback` when that fails.
 int WindowSize(const std::string& scene_graph, int fallback) {
   const size_t dash = scene_graph.find('-');
@@ -115,11 +125,7 @@ int WindowSize(const std::string& scene_graph, int fallback) {
   const size_t end = scene_graph.find('-', dash + 1);
   const std::string field =
       scene_graph.substr(dash + 1, end == std::string::npos ? std::string::npos : end - dash - 1);
-  if (field.empty()) return fallback;
-  char* stop = nullptr;
-  const long value = std::strtol(field.c_str(), &stop, 10);
-  if (*stop != '\0') return fallback;
-  return static_cast<int>(value);
+  return static_cast<int>(WholeInteger(field).value_or(fallback));
 }
 
 bool EndsWith(const std::string& s, const std::string& suffix) {
@@ -156,13 +162,13 @@ std::vector<Edge> RetrievalPairs(int n, const std::string& scene_graph,
          " images for ", n);
   int k = 4;
   if (scene_graph != "retrieval") {
-    const std::string field = scene_graph.substr(std::string("retrieval-").size());
-    char* stop = nullptr;
-    const long value = std::strtol(field.c_str(), &stop, 10);
-    if (scene_graph.compare(0, 10, "retrieval-") != 0 || field.empty() || *stop != '\0' ||
-        value < 1)
+    const std::string prefix = "retrieval-";
+    const std::optional<long> value = StartsWith(scene_graph, prefix)
+                                          ? WholeInteger(scene_graph.substr(prefix.size()))
+                                          : std::nullopt;
+    if (!value || *value < 1)
       Fail("scene graph '", scene_graph, "': expected retrieval or retrieval-K with K >= 1");
-    k = static_cast<int>(std::min<long>(value, n - 1));
+    k = static_cast<int>(std::min<long>(*value, n - 1));
   }
   std::set<Edge> seen;
   std::vector<Edge> pairs;
@@ -235,11 +241,9 @@ std::vector<Edge> UpstreamPairs(int n, const std::string& scene_graph) {
   } else if (StartsWith(scene_graph, "oneref")) {
     int ref = 0;
     if (scene_graph.find('-') != std::string::npos) {
-      const std::string field = scene_graph.substr(scene_graph.find('-') + 1);
-      char* stop = nullptr;
-      const long value = std::strtol(field.c_str(), &stop, 10);
-      if (field.empty() || *stop != '\0') Fail("scene graph '", scene_graph, "': bad reference");
-      ref = static_cast<int>(value);
+      const std::optional<long> value = WholeInteger(scene_graph.substr(scene_graph.find('-') + 1));
+      if (!value) Fail("scene graph '", scene_graph, "': bad reference");
+      ref = static_cast<int>(*value);
     }
     if (ref < 0 || ref >= n)
       Fail("scene graph '", scene_graph, "': reference image ", ref, " not in [0, ", n, ")");
@@ -330,11 +334,10 @@ std::vector<Edge> MakePairs(int n, const std::string& scene_graph_in, bool symme
   }
   if (!prefilter.empty()) {
     const bool seq = StartsWith(prefilter, "seq"), cyc = StartsWith(prefilter, "cyc");
-    char* stop = nullptr;
-    const std::string field = prefilter.size() > 3 ? prefilter.substr(3) : "";
-    const long thr = std::strtol(field.c_str(), &stop, 10);
-    if ((!seq && !cyc) || field.empty() || *stop != '\0')
+    const std::optional<long> value = WholeInteger(prefilter.size() > 3 ? prefilter.substr(3) : "");
+    if ((!seq && !cyc) || !value)
       Fail("bad pair prefilter '", prefilter, "' (expected seqN or cycN)");
+    const long thr = *value;
     int m = 0;  // number of images as upstream counts it: max index + 1
     for (const Edge& e : pairs) m = std::max(m, std::max(e.first, e.second) + 1);
     std::vector<Edge> kept;

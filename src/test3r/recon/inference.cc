@@ -31,18 +31,24 @@ at::Tensor As4d(const at::Tensor& image, size_t index) {
   Fail("image ", index, ": expected a [1, 3, H, W] or [3, H, W] tensor, got ", image.sizes());
 }
 
-void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align::Edge>& edges,
-                 const InferenceOptions& options) {
+// The checks shared by the whole pass and its decoder half (DecodePairs).
+void CheckPairs(const std::vector<align::Edge>& edges, int num_images,
+                const InferenceOptions& options) {
   if (options.batch_size < 1)
     FailOption("inference.batch_size", options.batch_size, "must be >= 1");
+  for (const auto& [i, j] : edges) {
+    if (i < 0 || j < 0 || i >= num_images || j >= num_images || i == j)
+      Fail("inference: bad pair (", i, ", ", j, ") for ", num_images, " images");
+  }
+}
+
+void CheckInputs(const std::vector<at::Tensor>& images, const std::vector<align::Edge>& edges,
+                 const InferenceOptions& options) {
   if (images.empty()) Fail("inference: no images");
   const int n = static_cast<int>(images.size());
   for (int i = 0; i < n; ++i)
     if (!images[i].defined()) Fail("inference: image ", i, " is an undefined tensor");
-  for (const auto& [i, j] : edges) {
-    if (i < 0 || j < 0 || i >= n || j >= n || i == j)
-      Fail("inference: bad pair (", i, ", ", j, ") for ", n, " images");
-  }
+  CheckPairs(edges, n, options);
 }
 
 // A NaN or Inf out of the network (weights or prompts that overflow) is an Error naming the pair,
@@ -164,12 +170,7 @@ align::PairPredictions DecodePairs(model::Dust3r& net, const std::vector<model::
                                    const std::vector<align::Edge>& edges,
                                    const InferenceOptions& options, InferenceStats* stats,
                                    const InferenceProgress& progress) {
-  if (options.batch_size < 1)
-    FailOption("inference.batch_size", options.batch_size, "must be >= 1");
-  const int n = static_cast<int>(encoded.size());
-  for (const auto& [i, j] : edges)
-    if (i < 0 || j < 0 || i >= n || j >= n || i == j)
-      Fail("inference: bad pair (", i, ", ", j, ") for ", n, " images");
+  CheckPairs(edges, static_cast<int>(encoded.size()), options);
   torch::NoGradGuard no_grad;
   const c10::Device device = model::ModelDevice(net);
   InferenceStats local;
@@ -224,23 +225,20 @@ align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tens
 }
 
 align::ImageSimilarity ImageSimilarities(const std::vector<model::Encoded>& encoded) {
+  namespace F = torch::nn::functional;
+  const auto unit_rows = F::NormalizeFuncOptions().dim(1);
   torch::NoGradGuard no_grad;
-  const int n = static_cast<int>(encoded.size());
   std::vector<at::Tensor> rows;
   for (const model::Encoded& e : encoded) {
     // Mean of the token directions: each token counts alike, whatever its norm.
     const at::Tensor tokens = e.tokens.to(torch::kFloat32).reshape({-1, e.tokens.size(-1)});
-    rows.push_back(torch::nn::functional::normalize(
-        torch::nn::functional::normalize(tokens,
-                                         torch::nn::functional::NormalizeFuncOptions().dim(1))
-            .mean(0, /*keepdim=*/true),
-        torch::nn::functional::NormalizeFuncOptions().dim(1)));
+    rows.push_back(
+        F::normalize(F::normalize(tokens, unit_rows).mean(0, /*keepdim=*/true), unit_rows));
   }
   const at::Tensor d = torch::cat(rows).cpu();
   const at::Tensor sim = torch::mm(d, d.t()).contiguous();
-  align::ImageSimilarity out{
-      n, std::vector<float>(sim.data_ptr<float>(), sim.data_ptr<float>() + sim.numel())};
-  return out;
+  return {static_cast<int>(encoded.size()),
+          std::vector<float>(sim.data_ptr<float>(), sim.data_ptr<float>() + sim.numel())};
 }
 
 align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at::Tensor>& images,

@@ -259,7 +259,7 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
     // The retrieval graph's encodings are those of the inference when no tuning comes between.
     std::vector<model::Encoded> encoded;
     start = Clock::now();
-    if (r.pairs.empty()) {
+    if (align::NeedsSimilarity(r.scene_graph)) {
       encoded = EncodeImages(model, tensors, o.inference, &r.inference);
       const align::ImageSimilarity similarity = ImageSimilarities(encoded);
       r.pairs = MakeScenePairs(r, o, &similarity);
