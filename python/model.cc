@@ -282,19 +282,21 @@ void RegisterModel(py::module_& m) {
       << "the prompts it had before the call. Other threads' calls on this Model wait\n"
       << "until the tuning ends.";
   static const std::string tune_doc = doc.str();  // pybind11 keeps the pointer
-  py::class_<Model>(m, "Model",
-                    "A DUSt3R network, loaded once. weights: a model directory (model.safetensors "
-                    "+ config.json), a .safetensors file or an official .pth (default: the bundled "
-                    "models/test3r_small); random_init: a config.json built with random weights "
-                    "(seed). device 'cpu' or 'cuda', dtype 'auto' (bf16 on CPUs with native bf16 "
-                    "and on CUDA, fp32 elsewhere), 'fp32', 'bf16' or 'fp16' (CUDA), threads: "
-                    "LibTorch intra-op threads (None or 0 = all cores).\n\n"
-                    "Threads: tuning (tune, reconstruct(ttt=True)) and set_prompts / "
-                    "clear_prompts have the Model alone; infer, reconstruct and prompts may run "
-                    "together. A call that meets the other kind in another thread waits for it "
-                    "(the GIL released, Ctrl-C still stops the wait), so an inference never sees "
-                    "prompts being tuned. A call on this Model from inside one of its own "
-                    "progress callbacks raises test3r.Error (except a read inside a read).")
+  py::class_<Model>(
+      m, "Model",
+      "A DUSt3R network, loaded once. weights: a model directory (model.safetensors "
+      "+ config.json), a .safetensors file or an official .pth (default: the bundled "
+      "models/test3r_small); random_init: a config.json built with random weights "
+      "(seed). device 'cpu' or 'cuda', dtype 'auto' (bf16 on CPUs with native bf16 "
+      "and on CUDA, fp32 elsewhere), 'fp32', 'bf16' or 'fp16' (CUDA), threads: "
+      "for LibTorch, OpenMP and OpenBLAS, process-wide (None or 0 = the environment's, as "
+      "PyTorch: OMP_NUM_THREADS, else one per core).\n\n"
+      "Threads: tuning (tune, reconstruct(ttt=True)) and set_prompts / "
+      "clear_prompts have the Model alone; infer, reconstruct and prompts may run "
+      "together. A call that meets the other kind in another thread waits for it "
+      "(the GIL released, Ctrl-C still stops the wait), so an inference never sees "
+      "prompts being tuned. A call on this Model from inside one of its own "
+      "progress callbacks raises test3r.Error (except a read inside a read).")
       .def(py::init(&MakeModel), py::arg("weights") = py::none(),
            py::arg("random_init") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu",
            py::arg("dtype") = "auto", py::arg("threads") = py::none())
@@ -302,6 +304,9 @@ void RegisterModel(py::module_& m) {
       .def_property_readonly("num_parameters", &NumParameters)
       .def_property_readonly(
           "device", [](const Model& m) { return m.runtime.device; }, "'cpu' or 'cuda'")
+      .def_property_readonly(
+          "threads", [](const Model&) { return model::CurrentThreads(); },
+          "LibTorch's intra-op thread count now (process-wide: the last Model built set it)")
       .def_property_readonly(
           "dtype", [](const Model& m) { return model::DtypeName(m.runtime); },
           "the transformer's dtype in use: 'fp32', 'bf16' or 'fp16' (what 'auto' chose)")

@@ -46,6 +46,10 @@ class Model:
     with the tuned prompts. A call on this Model from inside one of its own progress callbacks
     raises `Error` (the call would deadlock or read half-tuned prompts), except a read inside a
     read (e.g. `prompts` from a plain `reconstruct`'s callback).
+
+    `threads` sets LibTorch's intra-op threads, OpenMP's and OpenBLAS's for the whole process
+    (the same N gives the same bits whatever the environment says); None or 0 = the
+    environment's, as PyTorch: OMP_NUM_THREADS, else one thread per core.
     """
 
     def __init__(
@@ -65,6 +69,9 @@ class Model:
     def device(self) -> str: ...
     @property
     def dtype(self) -> str: ...
+    @property
+    def threads(self) -> int:
+        """LibTorch's intra-op thread count now (process-wide: the last Model built set it)."""
     @property
     def prompts(self) -> Optional[Prompts]: ...
     def infer(

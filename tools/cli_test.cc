@@ -289,6 +289,34 @@ TEST_F(CliInfer, Bf16RunsCloseToFp32) {
   EXPECT_LT((a - b).abs().max().item<float>(), 0.1f * a.abs().max().item<float>());
 }
 
+// --threads N fixes every thread pool the run uses (LibTorch's, OpenMP's, OpenBLAS's pthread
+// pool), so the environment's thread counts change no bit of the output; the run with one BLAS
+// thread and the run with two sum the matrix products in different orders when only LibTorch's
+// count is set. --threads 0 follows OMP_NUM_THREADS, as PyTorch.
+TEST_F(CliInfer, ThreadsFixesTheBitsWhateverTheEnvironmentSays) {
+  const std::string args = "infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
+                           " --size 224 --threads 1 --out " + dir_;
+  CliResult one = RunCliUnder("env OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1", args + "/env1");
+  ASSERT_EQ(one.rc, 0) << one.err;
+  CliResult two = RunCliUnder("env OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=2", args + "/env2");
+  ASSERT_EQ(two.rc, 0) << two.err;
+  EXPECT_NE(one.out.find(", 1 threads"), std::string::npos) << one.out;
+  EXPECT_NE(two.out.find(", 1 threads"), std::string::npos) << two.out;
+  for (const char* name : {"pts3d_1.npy", "pts3d_2.npy", "conf_1.npy", "conf_2.npy"}) {
+    EXPECT_EQ(test3r::ReadFile(dir_ + "/env1/" + name), test3r::ReadFile(dir_ + "/env2/" + name))
+        << name;
+  }
+  CliResult follows = RunCliUnder("env OMP_NUM_THREADS=3",
+                                  "infer --dtype fp32 --random-init " + SmallConfig() + " " +
+                                      Images() + " --size 64 --out " + dir_ + "/env3");
+  ASSERT_EQ(follows.rc, 0) << follows.err;
+  EXPECT_NE(follows.out.find(", 3 threads"), std::string::npos) << follows.out;
+  ExpectOneLineError(RunCli("infer --dtype fp32 --random-init " + SmallConfig() + " " + Images() +
+                            " --threads=-1 --out " + dir_ + "/neg"),
+                     "--threads -1: must be in [0, 1024]");
+  EXPECT_FALSE(fs::exists(dir_ + "/neg"));
+}
+
 }  // namespace
 
 namespace {

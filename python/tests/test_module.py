@@ -466,3 +466,39 @@ print("prompts after the stopped tune:", model.prompts)
     assert r.returncode == 0 and "interrupted after" in r.stdout, r.stdout + r.stderr
     assert "prompts after the stopped tune: None" in r.stdout, r.stdout
     print(r.stdout.strip())
+
+
+def _threads_in_a_process(env_threads, script):
+    """Runs `script` (which prints) in a fresh interpreter whose OMP_NUM_THREADS and
+    OPENBLAS_NUM_THREADS are env_threads."""
+    env = {**os.environ, "OMP_NUM_THREADS": str(env_threads),
+           "OPENBLAS_NUM_THREADS": str(env_threads)}
+    r = subprocess.run([sys.executable, "-c", "import test3r\n" + script], capture_output=True,
+                       text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.split()
+
+
+def test_threads_none_follows_the_environment_and_n_fixes_it():
+    """threads=None takes OMP_NUM_THREADS, as PyTorch; threads=N sets N whatever the environment
+    says; a later Model with None goes back to the environment's."""
+    script = f"""
+config = {str(RANDOM_CONFIG)!r}
+print(test3r.Model(random_init=config, dtype="fp32").threads)
+print(test3r.Model(random_init=config, dtype="fp32", threads=1).threads)
+print(test3r.Model(random_init=config, dtype="fp32", threads=None).threads)
+"""
+    assert _threads_in_a_process(1, script) == ["1", "1", "1"]
+    assert _threads_in_a_process(2, script) == ["2", "1", "2"]
+    assert _threads_in_a_process(3, script) == ["3", "1", "3"]
+
+
+def test_the_same_threads_give_the_same_bits_whatever_the_environment(samples):
+    """threads=1 fixes the BLAS's pool too: OPENBLAS_NUM_THREADS=2 changes no bit."""
+    script = f"""
+import hashlib
+m = test3r.Model(random_init={str(RANDOM_CONFIG)!r}, dtype="fp32", threads=1)
+out = m.infer({str(samples[0])!r}, {str(samples[1])!r}, size=224)
+print(hashlib.sha256(b"".join(out[k].tobytes() for k in sorted(out))).hexdigest())
+"""
+    assert _threads_in_a_process(1, script) == _threads_in_a_process(2, script)

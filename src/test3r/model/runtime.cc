@@ -1,10 +1,15 @@
 #include "test3r/model/runtime.h"
 
+#include <dlfcn.h>
+#include <link.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <map>
+#include <mutex>
 #include <regex>
-#include <thread>
+#include <string>
 
 #include "test3r/model/weights.h"
 #include "test3r/util/cpu.h"
@@ -88,12 +93,81 @@ std::string DescribeRuntime(const RuntimeOptions& o) {
          " threads";
 }
 
+namespace {
+
+// A process-wide thread count that a library other than LibTorch keeps: OpenMP's (LibTorch sets
+// only its own copy's, and another library may bring another libgomp) and OpenBLAS's (its own
+// pthread pool, sized at load time from OPENBLAS_NUM_THREADS or OMP_NUM_THREADS, which
+// at::set_num_threads leaves alone). Looked up by name in every loaded shared object rather than
+// linked, so a build whose BLAS or OpenMP lacks the function still links and runs.
+struct ThreadSetting {
+  const char* getter;
+  const char* setter;
+};
+constexpr ThreadSetting kThreadSettings[] = {
+    {"omp_get_max_threads", "omp_set_num_threads"},
+    {"openblas_get_num_threads", "openblas_set_num_threads"}};
+
+using SetThreads = void (*)(int);
+using GetThreads = int (*)();
+
+std::vector<std::string> LoadedObjects() {
+  std::vector<std::string> names;
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, size_t, void* out) {
+        static_cast<std::vector<std::string>*>(out)->emplace_back(info->dlpi_name);
+        return 0;
+      },
+      &names);
+  return names;
+}
+
+// The count each setter (each copy of a library) had when this process first found it: the
+// environment's.
+std::map<SetThreads, int>& StartingCounts() {
+  static std::map<SetThreads, int> counts;
+  return counts;
+}
+
+// The setters of the objects loaded now, each once (the executable's global scope finds the same
+// functions as the libraries' own handles); found again on every call, so that a library loaded
+// since (a Python import) is set too and one unloaded since is not called.
+std::vector<SetThreads> LoadedSetters() {
+  std::vector<SetThreads> setters;
+  for (const std::string& name : LoadedObjects()) {  // dlopen only after dl_iterate_phdr's lock
+    void* handle = dlopen(name.empty() ? nullptr : name.c_str(), RTLD_LAZY | RTLD_NOLOAD);
+    if (handle == nullptr) continue;  // the vDSO
+    for (const ThreadSetting& s : kThreadSettings) {
+      auto set = reinterpret_cast<SetThreads>(dlsym(handle, s.setter));
+      auto get = reinterpret_cast<GetThreads>(dlsym(handle, s.getter));
+      if (set == nullptr || get == nullptr ||
+          std::find(setters.begin(), setters.end(), set) != setters.end())
+        continue;
+      setters.push_back(set);
+      StartingCounts().emplace(set, get());
+    }
+    dlclose(handle);
+  }
+  return setters;
+}
+
+}  // namespace
+
 void ApplyThreads(const RuntimeOptions& o) {
   CheckRangesOf(o, [](RuntimeOptions* r) { return RuntimeOptionTable(r); });
-  const int n = o.threads > 0 ? o.threads
-                              : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  torch::set_num_threads(n);
+  static std::mutex mutex;
+  const std::lock_guard<std::mutex> lock(mutex);
+  // LibTorch's default, read before anything is set: OMP_NUM_THREADS (or MKL_NUM_THREADS), else
+  // one thread per physical core, as PyTorch.
+  static const int torch_default = at::get_num_threads();
+  const std::vector<SetThreads> setters = LoadedSetters();  // read before LibTorch sets OpenMP's
+  at::set_num_threads(o.threads > 0 ? o.threads : torch_default);
+  for (SetThreads set : setters) set(o.threads > 0 ? o.threads : StartingCounts().at(set));
+  // No inter-op pool to set: nothing here forks LibTorch work (at::launch), and LibTorch allows
+  // set_num_interop_threads once per process only.
 }
+
+int CurrentThreads() { return at::get_num_threads(); }
 
 void PlaceModel(Dust3r& model, const RuntimeOptions& o) {
   const c10::Device device = ResolveDevice(o);
@@ -114,8 +188,10 @@ OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
         {"dtype", &o->dtype,
          "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
          "elsewhere), fp32, bf16 or fp16 (CUDA only) for the transformer blocks' matrix products"});
-  t.push_back(OptionSpec{"threads", &o->threads, "LibTorch intra-op threads (0 = all cores)"}.Range(
-      0, 1024));
+  t.push_back(OptionSpec{"threads", &o->threads,
+                         "threads of LibTorch, OpenMP and OpenBLAS, the same for every run (0 = "
+                         "the environment's: OMP_NUM_THREADS, else one per core)"}
+                  .Range(0, 1024));
   return t;
 }
 

@@ -20,7 +20,10 @@ struct RuntimeOptions {
   // stream, LayerNorm, softmax, embeddings and heads stay fp32. auto: bf16 where
   // the CPU has native bf16 matrix kernels (AVX512-BF16 or AMX) and on CUDA, fp32 elsewhere.
   std::string dtype = "auto";
-  int threads = 0;  // LibTorch intra-op threads; 0 = all cores
+  // LibTorch's intra-op threads, OpenMP's and OpenBLAS's, all set to this (so that the same
+  // inputs give the same bits whatever the environment says); 0 = the environment's, as PyTorch:
+  // OMP_NUM_THREADS (OPENBLAS_NUM_THREADS for the BLAS), else one per core.
+  int threads = 0;
 
   // train and demo state their figures in fp32: fp32 unless asked otherwise.
   static RuntimeOptions Fp32() {
@@ -42,7 +45,11 @@ std::string DtypeName(const RuntimeOptions& options);
 // "device cpu, dtype fp32 (auto: AMD EPYC has no native bf16), 2 threads": what a command prints
 // once the model is placed.
 std::string DescribeRuntime(const RuntimeOptions& options);
+// Sets every thread pool a run uses (process-wide) to options.threads, or back to what the
+// process started with for 0.
 void ApplyThreads(const RuntimeOptions& options);
+// LibTorch's intra-op thread count now.
+int CurrentThreads();
 
 // The LibTorch this binary runs on, from its own build record (at::show_config()).
 struct LibTorchInfo {
