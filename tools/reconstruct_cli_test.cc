@@ -352,7 +352,7 @@ TEST(AlignCli, MatchesUpstreamOnTheGaFixture) {
   for (const std::string run : {"cosine", "linear"}) {
     const std::string out = dir + "/" + run;
     const CliResult r = RunCli("align --pairs " + dir + "/ga_pairs.safetensors --schedule " + run +
-                               " --threads 1 --out " + out);
+                               " --pair-storage float32 --threads 1 --out " + out);
     ASSERT_EQ(r.rc, 0) << r.err;
     const nlohmann::json cams = Cameras(out);
     const at::Tensor ref = f.at(run + ".final.im_poses").to(torch::kFloat64);

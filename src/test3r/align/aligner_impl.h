@@ -24,17 +24,24 @@ struct GlobalAligner::Impl {
   int64_t max_area = 0;
   at::TensorOptions fopt;  // float32 on the predictions' device
 
-  // Inputs, per edge, float32 on the device.
+  // Inputs, per edge, on the device, as given (shared with the caller's PairPredictions): points
+  // float32 or float16, confidences float32, bfloat16 or float16 (PairStorage); other dtypes are
+  // converted to float32. PredI(e) ... ConfJ(e) are their float32 values.
   std::vector<at::Tensor> pred_i, pred_j, conf_i, conf_j;
-  std::vector<at::Tensor> im_conf;  // per image [H, W]
+  std::vector<at::Tensor> im_conf;  // per image [H, W] float32
   std::vector<double> edge_scores;  // mean(conf_i) * mean(conf_j), as upstream's edge_conf
+  // Per edge [H*W] conf_trf(conf): float32 for float32 confidences, else float16 where it fits.
+  std::vector<at::Tensor> weight_i, weight_j;
 
-  // Constant stacks (zero padded to max_area).
-  at::Tensor stacked_pred_i, stacked_pred_j;  // [E, A, 3]
-  at::Tensor weight_i, weight_j;              // [E, A]
-  at::Tensor grid;                            // [n, A, 2]
-  at::Tensor pp0;                             // [n, 2] = (W/2, H/2)
-  at::Tensor ei, ej;                          // [E] int64
+  // The float32 stacks of the autograd loss (off the CPU, or with active adaptors), zero padded
+  // to max_area, made on first use: [E, A, 3] and [E, A]. The CPU kernel reads the per-edge
+  // tensors instead.
+  mutable at::Tensor stacked_pred_i, stacked_pred_j, stacked_weight_i, stacked_weight_j;
+  void MakeStacks() const;
+
+  at::Tensor grid;    // [n, A, 2]
+  at::Tensor pp0;     // [n, 2] = (W/2, H/2)
+  at::Tensor ei, ej;  // [E] int64
   double total_area_i = 0, total_area_j = 0;
 
   bool norm_pw_scale = true;
@@ -52,6 +59,11 @@ struct GlobalAligner::Impl {
   };
   std::map<std::string, AdamState> adam;
   std::vector<double> loss_curve;
+
+  at::Tensor PredI(int e) const { return pred_i[e].to(fopt); }
+  at::Tensor PredJ(int e) const { return pred_j[e].to(fopt); }
+  at::Tensor ConfI(int e) const { return conf_i[e].to(fopt); }
+  at::Tensor ConfJ(int e) const { return conf_j[e].to(fopt); }
 
   at::Tensor& Param(const std::string& name);
   const at::Tensor& Param(const std::string& name) const;

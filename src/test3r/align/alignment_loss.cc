@@ -5,7 +5,12 @@
 
 #include <array>
 #include <cmath>
+#include <utility>
 #include <vector>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
 
 #include "test3r/util/error.h"
 
@@ -30,79 +35,117 @@ struct SideSums {
 constexpr int kLanes = 8;
 constexpr int64_t kFlushPixels = 256;
 
+// One edge over `count` pixels: p [count, 3] and w [count] its predictions and weights, X and gX
+// the world points (and their gradient) of the same pixels; adds the weighted sum of distances
+// to *loss and its gradient in R and t to g.
 template <bool kL1, bool kGrad>
-__attribute__((target_clones("avx2", "default"))) void AccumulateSideOf(
-    const float* pred, const float* weight, const int64_t* image, int64_t E, int64_t A,
-    const float* world, float* world_grad, const float* rot, const float* trans, double scale,
-    int64_t begin, int64_t end, SideSums* sums) {
-  const float fscale = static_cast<float>(scale);
-  for (int64_t e = 0; e < E; ++e) {
-    float R[9], t[3];
-    for (int c = 0; c < 9; ++c) R[c] = rot[9 * e + c];
-    for (int c = 0; c < 3; ++c) t[c] = trans[3 * e + c];
-    const float* __restrict X = world + image[e] * A * 3;
-    float* __restrict gX = kGrad ? world_grad + image[e] * A * 3 : nullptr;
-    const float* __restrict p = pred + e * A * 3;
-    const float* __restrict w = weight + e * A;
-    double loss = 0;
-    double g[12] = {0};  // dR (row-major) and dt
-    for (int64_t a0 = begin; a0 < end; a0 += kFlushPixels) {
-      const int64_t a1 = std::min(end, a0 + kFlushPixels);
-      float lane_loss[kLanes] = {}, lane_g[12][kLanes] = {};
-      // One pixel into lane l of the partial sums.
-      auto pixel = [&](int64_t a, int l) {
-        const float px = p[3 * a], py = p[3 * a + 1], pz = p[3 * a + 2];
-        const float d0 = X[3 * a] - (R[0] * px + R[1] * py + R[2] * pz + t[0]);
-        const float d1 = X[3 * a + 1] - (R[3] * px + R[4] * py + R[5] * pz + t[1]);
-        const float d2 = X[3 * a + 2] - (R[6] * px + R[7] * py + R[8] * pz + t[2]);
-        const float sq = d0 * d0 + d1 * d1 + d2 * d2;
-        float k;  // d(w * dist) / d(d), per unit of d
-        if constexpr (kL1) {
-          const float dist = std::sqrt(sq);
-          lane_loss[l] += w[a] * dist;
-          k = dist > 0 ? w[a] / dist : 0.0f;  // as autograd's norm backward at 0
-        } else {
-          lane_loss[l] += w[a] * sq;
-          k = 2 * w[a];
-        }
-        if constexpr (kGrad) {
-          const float ks = k * fscale, k0 = ks * d0, k1 = ks * d1, k2 = ks * d2;
-          gX[3 * a] += k0;
-          gX[3 * a + 1] += k1;
-          gX[3 * a + 2] += k2;
-          // d(aligned)/dR = -k d pred^T, d/dt = -k d
-          lane_g[0][l] -= k0 * px, lane_g[1][l] -= k0 * py, lane_g[2][l] -= k0 * pz;
-          lane_g[3][l] -= k1 * px, lane_g[4][l] -= k1 * py, lane_g[5][l] -= k1 * pz;
-          lane_g[6][l] -= k2 * px, lane_g[7][l] -= k2 * py, lane_g[8][l] -= k2 * pz;
-          lane_g[9][l] -= k0, lane_g[10][l] -= k1, lane_g[11][l] -= k2;
-        }
-      };
-      int64_t a = a0;
-      for (; a + kLanes <= a1; a += kLanes)
-        for (int l = 0; l < kLanes; ++l) pixel(a + l, l);
-      for (int l = 0; a < a1; ++a, ++l) pixel(a, l);
-      for (int l = 0; l < kLanes; ++l) {
-        loss += lane_loss[l];
-        for (int c = 0; c < 12; ++c) g[c] += lane_g[c][l];
+__attribute__((target_clones("avx2", "default"))) void AccumulateEdgeOf(
+    const float* __restrict p, const float* __restrict w, const float* __restrict X,
+    float* __restrict gX, const float* R_in, const float* t_in, float fscale, int64_t count,
+    double* loss_out, double* g) {
+  float R[9], t[3];
+  for (int c = 0; c < 9; ++c) R[c] = R_in[c];
+  for (int c = 0; c < 3; ++c) t[c] = t_in[c];
+  double loss = 0;
+  for (int64_t a0 = 0; a0 < count; a0 += kFlushPixels) {
+    const int64_t a1 = std::min(count, a0 + kFlushPixels);
+    float lane_loss[kLanes] = {}, lane_g[12][kLanes] = {};
+    // One pixel into lane l of the partial sums.
+    auto pixel = [&](int64_t a, int l) {
+      const float px = p[3 * a], py = p[3 * a + 1], pz = p[3 * a + 2];
+      const float d0 = X[3 * a] - (R[0] * px + R[1] * py + R[2] * pz + t[0]);
+      const float d1 = X[3 * a + 1] - (R[3] * px + R[4] * py + R[5] * pz + t[1]);
+      const float d2 = X[3 * a + 2] - (R[6] * px + R[7] * py + R[8] * pz + t[2]);
+      const float sq = d0 * d0 + d1 * d1 + d2 * d2;
+      float k;  // d(w * dist) / d(d), per unit of d
+      if constexpr (kL1) {
+        const float dist = std::sqrt(sq);
+        lane_loss[l] += w[a] * dist;
+        k = dist > 0 ? w[a] / dist : 0.0f;  // as autograd's norm backward at 0
+      } else {
+        lane_loss[l] += w[a] * sq;
+        k = 2 * w[a];
       }
+      if constexpr (kGrad) {
+        const float ks = k * fscale, k0 = ks * d0, k1 = ks * d1, k2 = ks * d2;
+        gX[3 * a] += k0;
+        gX[3 * a + 1] += k1;
+        gX[3 * a + 2] += k2;
+        // d(aligned)/dR = -k d pred^T, d/dt = -k d
+        lane_g[0][l] -= k0 * px, lane_g[1][l] -= k0 * py, lane_g[2][l] -= k0 * pz;
+        lane_g[3][l] -= k1 * px, lane_g[4][l] -= k1 * py, lane_g[5][l] -= k1 * pz;
+        lane_g[6][l] -= k2 * px, lane_g[7][l] -= k2 * py, lane_g[8][l] -= k2 * pz;
+        lane_g[9][l] -= k0, lane_g[10][l] -= k1, lane_g[11][l] -= k2;
+      }
+    };
+    int64_t a = a0;
+    for (; a + kLanes <= a1; a += kLanes)
+      for (int l = 0; l < kLanes; ++l) pixel(a + l, l);
+    for (int l = 0; a < a1; ++a, ++l) pixel(a, l);
+    for (int l = 0; l < kLanes; ++l) {
+      loss += lane_loss[l];
+      for (int c = 0; c < 12; ++c) g[c] += lane_g[c][l];
     }
-    sums->loss += loss * scale;
-    if (kGrad)
-      for (int c = 0; c < 12; ++c) sums->edge_grad[e][c] += g[c];
   }
+  *loss_out = loss;
 }
 
-void AccumulateSide(const float* pred, const float* weight, const int64_t* image, int64_t E,
-                    int64_t A, const float* world, float* world_grad, const float* rot,
-                    const float* trans, double scale, bool l1, int64_t begin, int64_t end,
-                    SideSums* sums) {
-  auto run = [&](auto accumulate) {
-    accumulate(pred, weight, image, E, A, world, world_grad, rot, trans, scale, begin, end, sums);
-  };
-  if (l1)
-    world_grad ? run(AccumulateSideOf<true, true>) : run(AccumulateSideOf<true, false>);
-  else
-    world_grad ? run(AccumulateSideOf<false, true>) : run(AccumulateSideOf<false, false>);
+// float16 -> float32, F16C where the CPU has it.
+#if defined(__x86_64__) || defined(__i386__)
+__attribute__((target("avx,f16c"))) void HalfToFloatF16c(const c10::Half* src, float* dst,
+                                                         int64_t n) {
+  int64_t k = 0;
+  for (; k + 8 <= n; k += 8) {
+    const __m128i h = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + k));
+    _mm256_storeu_ps(dst + k, _mm256_cvtph_ps(h));
+  }
+  for (; k < n; ++k) dst[k] = static_cast<float>(src[k]);
+}
+#endif
+
+void HalfToFloat(const c10::Half* src, float* dst, int64_t n) {
+#if defined(__x86_64__) || defined(__i386__)
+  static const bool f16c = __builtin_cpu_supports("f16c");
+  if (f16c) return HalfToFloatF16c(src, dst, n);
+#endif
+  for (int64_t k = 0; k < n; ++k) dst[k] = static_cast<float>(src[k]);
+}
+
+// Pixels [begin, end) of `t` (float32 or float16, `width` values per pixel) as float32: a
+// pointer into t, or into `buffer` after conversion.
+const float* FloatChunk(const at::Tensor& t, int64_t width, int64_t begin, int64_t end,
+                        std::vector<float>* buffer) {
+  if (t.scalar_type() == at::kFloat) return t.data_ptr<float>() + begin * width;
+  buffer->resize(static_cast<size_t>((end - begin) * width));
+  HalfToFloat(t.data_ptr<c10::Half>() + begin * width, buffer->data(), (end - begin) * width);
+  return buffer->data();
+}
+
+void AccumulateSide(const std::vector<at::Tensor>& pred, const std::vector<at::Tensor>& weight,
+                    const int64_t* image, int64_t A, const float* world, float* world_grad,
+                    const float* rot, const float* trans, double scale, bool l1, int64_t begin,
+                    int64_t end, SideSums* sums) {
+  auto* accumulate =
+      l1 ? (world_grad ? AccumulateEdgeOf<true, true> : AccumulateEdgeOf<true, false>)
+         : (world_grad ? AccumulateEdgeOf<false, true> : AccumulateEdgeOf<false, false>);
+  std::vector<float> pred_buffer, weight_buffer;
+  const int64_t E = static_cast<int64_t>(pred.size());
+  const float fscale = static_cast<float>(scale);
+  for (int64_t e = 0; e < E; ++e) {
+    // Pixels beyond the edge's own area are padding of weight 0: they add nothing.
+    const int64_t stop = std::min(end, weight[e].numel());
+    if (stop <= begin) continue;
+    const float* p = FloatChunk(pred[e], 3, begin, stop, &pred_buffer);
+    const float* w = FloatChunk(weight[e], 1, begin, stop, &weight_buffer);
+    const int64_t offset = (image[e] * A + begin) * 3;
+    double loss = 0;
+    double g[12] = {0};
+    accumulate(p, w, world + offset, world_grad ? world_grad + offset : nullptr, rot + 9 * e,
+               trans + 3 * e, fscale, stop - begin, &loss, g);
+    sums->loss += loss * scale;
+    if (world_grad)
+      for (int c = 0; c < 12; ++c) sums->edge_grad[e][c] += g[c];
+  }
 }
 
 struct FusedPairwise : torch::autograd::Function<FusedPairwise> {
@@ -124,14 +167,12 @@ struct FusedPairwise : torch::autograd::Function<FusedPairwise> {
         const int64_t begin = t * kPixelsPerTask, end = std::min(A, begin + kPixelsPerTask);
         float* gX = grad ? world_grad.data_ptr<float>() : nullptr;
         // Tasks own disjoint pixel ranges, so their writes to world_grad never overlap.
-        AccumulateSide(term->pred_i.data_ptr<float>(), term->weight_i.data_ptr<float>(),
-                       ei.data_ptr<int64_t>(), E, A, world.data_ptr<float>(), gX,
-                       rot.data_ptr<float>(), trans.data_ptr<float>(), 1.0 / term->area_i, term->l1,
-                       begin, end, &sums[t]);
-        AccumulateSide(term->pred_j.data_ptr<float>(), term->weight_j.data_ptr<float>(),
-                       ej.data_ptr<int64_t>(), E, A, world.data_ptr<float>(), gX,
-                       rot.data_ptr<float>(), trans.data_ptr<float>(), 1.0 / term->area_j, term->l1,
-                       begin, end, &sums[t]);
+        AccumulateSide(term->pred_i, term->weight_i, ei.data_ptr<int64_t>(), A,
+                       world.data_ptr<float>(), gX, rot.data_ptr<float>(), trans.data_ptr<float>(),
+                       1.0 / term->area_i, term->l1, begin, end, &sums[t]);
+        AccumulateSide(term->pred_j, term->weight_j, ej.data_ptr<int64_t>(), A,
+                       world.data_ptr<float>(), gX, rot.data_ptr<float>(), trans.data_ptr<float>(),
+                       1.0 / term->area_j, term->l1, begin, end, &sums[t]);
       }
     });
     double loss = 0;
@@ -165,10 +206,22 @@ bool FusedPairwiseLossAvailable(const at::Tensor& world) {
 
 at::Tensor FusedPairwiseLoss(const at::Tensor& world, const at::Tensor& rot,
                              const at::Tensor& trans, const PairwiseTerm& term) {
-  for (const at::Tensor* t : {&term.pred_i, &term.pred_j, &term.weight_i, &term.weight_j}) {
-    if (!t->is_contiguous() || t->scalar_type() != at::kFloat || !t->device().is_cpu())
-      Fail("FusedPairwiseLoss: predictions and weights must be contiguous float32 on the CPU");
+  const size_t E = static_cast<size_t>(rot.size(0));
+  for (const auto* list : {&term.pred_i, &term.pred_j, &term.weight_i, &term.weight_j}) {
+    if (list->size() != E) Fail("FusedPairwiseLoss: ", list->size(), " tensors for ", E, " edges");
+    for (const at::Tensor& t : *list)
+      if (!t.is_contiguous() || !t.device().is_cpu() ||
+          (t.scalar_type() != at::kFloat && t.scalar_type() != at::kHalf))
+        Fail(
+            "FusedPairwiseLoss: predictions and weights must be contiguous float32 or float16 "
+            "on the CPU");
   }
+  for (size_t e = 0; e < E; ++e)
+    for (const auto& [pred, weight] : {std::pair{&term.pred_i[e], &term.weight_i[e]},
+                                       std::pair{&term.pred_j[e], &term.weight_j[e]}})
+      if (pred->numel() != 3 * weight->numel() || weight->numel() > world.size(1))
+        Fail("FusedPairwiseLoss: edge ", e, " has ", pred->numel(), " point values for ",
+             weight->numel(), " weights (at most ", world.size(1), " pixels)");
   return FusedPairwise::apply(world, rot, trans, &term)[0];
 }
 

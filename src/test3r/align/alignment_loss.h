@@ -8,17 +8,23 @@
 
 #include <ATen/core/Tensor.h>
 
+#include <vector>
+
 namespace test3r::align {
 
+// Per edge e, pred [a_e, 3] (any shape of a_e x 3 values) and weight [a_e], contiguous on the
+// CPU, float32 or float16 (the compact store, align::PairStorage; converted to float32 a chunk of
+// pixels at a time), a_e <= A: pixels a_e..A of the edge count as weight 0. Constant.
 struct PairwiseTerm {
-  at::Tensor pred_i, pred_j;      // [E, A, 3] float32, constant
-  at::Tensor weight_i, weight_j;  // [E, A] float32, constant
+  std::vector<at::Tensor> pred_i, pred_j;
+  std::vector<at::Tensor> weight_i, weight_j;
   at::Tensor ei, ej;              // [E] int64 image of each side
   double area_i = 1, area_j = 1;  // normalisers of the two sums
   bool l1 = true;                 // Euclidean distance (l1) or its square (l2)
 };
 
-// Whether the fused kernel serves these tensors (float32 CPU); otherwise use autograd ops.
+// Whether the fused kernel serves these tensors (float32 CPU world points); otherwise use autograd
+// ops.
 bool FusedPairwiseLossAvailable(const at::Tensor& world);
 
 // sum_e,a w_i |X[ei_e, a] - (R_e pred_i + t_e)| / area_i + the same for j, differentiable in

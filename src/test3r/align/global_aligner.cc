@@ -23,15 +23,37 @@ at::Tensor ConfToWeight(const at::Tensor& conf, const std::string& mode) {
   Fail("bad confidence mode '", mode, "' (expected log, sqrt, m1, id or none)");
 }
 
-// [H, W, ...] -> [A, ...] zero padded (upstream _ravel_hw).
+// [H, W, ...] (or an already flat [H*W]) -> [A, ...] zero padded (upstream _ravel_hw).
 at::Tensor RavelPad(const at::Tensor& t, int64_t area) {
-  std::vector<int64_t> shape = {t.size(0) * t.size(1)};
+  std::vector<int64_t> shape = {t.dim() == 1 ? t.size(0) : t.size(0) * t.size(1)};
   for (int64_t d = 2; d < t.dim(); ++d) shape.push_back(t.size(d));
   at::Tensor flat = t.reshape(shape);
   if (flat.size(0) < area) {
     shape[0] = area - flat.size(0);
     flat = torch::cat({flat, torch::zeros(shape, flat.options())});
   }
+  return flat;
+}
+
+// The points as the aligner keeps them: float32 or float16 (compact) as given, on `fopt`'s device;
+// any other dtype becomes float32.
+at::Tensor StoredPoints(const at::Tensor& t, const at::TensorOptions& fopt) {
+  const at::ScalarType type = t.scalar_type() == at::kHalf ? at::kHalf : at::kFloat;
+  return t.detach().to(fopt.dtype(type)).contiguous();
+}
+
+// Confidences: float32, bfloat16 or float16 as given; any other dtype becomes float32.
+at::Tensor StoredConfidence(const at::Tensor& t, const at::TensorOptions& fopt) {
+  const at::ScalarType s = t.scalar_type();
+  const at::ScalarType type = s == at::kHalf || s == at::kBFloat16 ? s : at::kFloat;
+  return t.detach().to(fopt.dtype(type)).contiguous();
+}
+
+// A weight map flattened to [H*W]: float16 for compact inputs where every value fits (the
+// "log" and "sqrt" weights of any confidence a network gives), else float32.
+at::Tensor StoredWeight(const at::Tensor& w, bool compact) {
+  const at::Tensor flat = w.reshape({-1}).contiguous();
+  if (compact && flat.abs().max().item<double>() <= 65504) return flat.to(at::kHalf);
   return flat;
 }
 
@@ -101,16 +123,17 @@ at::Tensor GlobalAligner::Impl::Loss() const {
   const at::Tensor q = pw_poses.narrow(1, 0, 4);
   const at::Tensor rot = QuatToRotmat(q / q.norm(2, -1, true)) * scale.view({-1, 1, 1});
   const at::Tensor trans = SignedExpm1(pw_poses.narrow(1, 4, 3)) * scale.view({-1, 1});
+  if (!adaptors_active && FusedPairwiseLossAvailable(im_depthmaps)) {
+    PairwiseTerm term{pred_i, pred_j,       weight_i,     weight_j,        ei,
+                      ej,     total_area_i, total_area_j, opt.dist == "l1"};
+    return FusedPairwiseLoss(WorldPts(), rot, trans, term);
+  }
+  MakeStacks();
   at::Tensor pi = stacked_pred_i, pj = stacked_pred_j;
   if (adaptors_active) {
     const at::Tensor adapt = Adaptors().unsqueeze(1);
     pi = adapt * pi;
     pj = adapt * pj;
-  }
-  if (!adaptors_active && FusedPairwiseLossAvailable(stacked_pred_i)) {
-    PairwiseTerm term{stacked_pred_i, stacked_pred_j, weight_i,        weight_j, ei, ej,
-                      total_area_i,   total_area_j,   opt.dist == "l1"};
-    return FusedPairwiseLoss(WorldPts(), rot, trans, term);
   }
   const at::Tensor rot_t = rot.transpose(1, 2);
   const at::Tensor aligned_i = torch::matmul(pi, rot_t) + trans.unsqueeze(1);
@@ -126,7 +149,24 @@ at::Tensor GlobalAligner::Impl::Loss() const {
     li = di.square().sum(-1);
     lj = dj.square().sum(-1);
   }
-  return (li * weight_i).sum() / total_area_i + (lj * weight_j).sum() / total_area_j;
+  return (li * stacked_weight_i).sum() / total_area_i +
+         (lj * stacked_weight_j).sum() / total_area_j;
+}
+
+void GlobalAligner::Impl::MakeStacks() const {
+  if (stacked_pred_i.defined()) return;
+  torch::NoGradGuard no_grad;
+  std::vector<at::Tensor> pi, pj, wi, wj;
+  for (int e = 0; e < num_edges; ++e) {
+    pi.push_back(RavelPad(PredI(e), max_area));
+    pj.push_back(RavelPad(PredJ(e), max_area));
+    wi.push_back(RavelPad(weight_i[e].to(fopt), max_area));
+    wj.push_back(RavelPad(weight_j[e].to(fopt), max_area));
+  }
+  stacked_pred_i = torch::stack(pi);
+  stacked_pred_j = torch::stack(pj);
+  stacked_weight_i = torch::stack(wi);
+  stacked_weight_j = torch::stack(wj);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -181,10 +221,10 @@ GlobalAligner::GlobalAligner(const PairPredictions& pairs, const GlobalAlignOpti
     const auto [i, j] = m.edges[e];
     check_shape(i, pairs.pts3d_i[e], pairs.conf_i[e]);
     check_shape(j, pairs.pts3d_j[e], pairs.conf_j[e]);
-    m.pred_i.push_back(pairs.pts3d_i[e].detach().to(m.fopt).contiguous());
-    m.pred_j.push_back(pairs.pts3d_j[e].detach().to(m.fopt).contiguous());
-    m.conf_i.push_back(pairs.conf_i[e].detach().to(m.fopt).contiguous());
-    m.conf_j.push_back(pairs.conf_j[e].detach().to(m.fopt).contiguous());
+    m.pred_i.push_back(StoredPoints(pairs.pts3d_i[e], m.fopt));
+    m.pred_j.push_back(StoredPoints(pairs.pts3d_j[e], m.fopt));
+    m.conf_i.push_back(StoredConfidence(pairs.conf_i[e], m.fopt));
+    m.conf_j.push_back(StoredConfidence(pairs.conf_j[e], m.fopt));
   }
   for (const auto& [h, w] : m.shapes) m.max_area = std::max(m.max_area, h * w);
 
@@ -194,19 +234,18 @@ GlobalAligner::GlobalAligner(const PairPredictions& pairs, const GlobalAlignOpti
     m.im_conf.push_back(torch::zeros({m.shapes[i].first, m.shapes[i].second}, m.fopt));
   for (size_t e = 0; e < ne; ++e) {
     const auto [i, j] = m.edges[e];
-    m.im_conf[i] = torch::maximum(m.im_conf[i], m.conf_i[e]);
-    m.im_conf[j] = torch::maximum(m.im_conf[j], m.conf_j[e]);
-    m.edge_scores.push_back((m.conf_i[e].mean() * m.conf_j[e].mean()).item<double>());
+    const at::Tensor ci = m.ConfI(static_cast<int>(e)), cj = m.ConfJ(static_cast<int>(e));
+    m.im_conf[i] = torch::maximum(m.im_conf[i], ci);
+    m.im_conf[j] = torch::maximum(m.im_conf[j], cj);
+    m.edge_scores.push_back((ci.mean() * cj.mean()).item<double>());
+    const bool compact = m.conf_i[e].scalar_type() != torch::kFloat32;
+    m.weight_i.push_back(StoredWeight(ConfToWeight(ci, options.conf), compact));
+    m.weight_j.push_back(StoredWeight(ConfToWeight(cj, options.conf), compact));
   }
 
-  // Constant stacks.
-  std::vector<at::Tensor> pi, pj, wi, wj, grids;
+  std::vector<at::Tensor> grids;
   std::vector<int64_t> vi, vj;
   for (size_t e = 0; e < ne; ++e) {
-    pi.push_back(RavelPad(m.pred_i[e], m.max_area));
-    pj.push_back(RavelPad(m.pred_j[e], m.max_area));
-    wi.push_back(RavelPad(ConfToWeight(m.conf_i[e], options.conf), m.max_area));
-    wj.push_back(RavelPad(ConfToWeight(m.conf_j[e], options.conf), m.max_area));
     vi.push_back(m.edges[e].first);
     vj.push_back(m.edges[e].second);
     m.total_area_i +=
@@ -214,10 +253,6 @@ GlobalAligner::GlobalAligner(const PairPredictions& pairs, const GlobalAlignOpti
     m.total_area_j +=
         static_cast<double>(m.shapes[m.edges[e].second].first * m.shapes[m.edges[e].second].second);
   }
-  m.stacked_pred_i = torch::stack(pi);
-  m.stacked_pred_j = torch::stack(pj);
-  m.weight_i = torch::stack(wi);
-  m.weight_j = torch::stack(wj);
   const auto long_opt = m.fopt.dtype(torch::kInt64);
   m.ei = torch::tensor(vi, torch::kInt64).to(long_opt.device());
   m.ej = torch::tensor(vj, torch::kInt64).to(long_opt.device());

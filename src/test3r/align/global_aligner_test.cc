@@ -13,6 +13,7 @@
 
 #include "test3r/align/alignment_testing.h"
 #include "test3r/align/geometry.h"
+#include "test3r/align/synthetic_scene.h"
 #include "test3r/io/safetensors.h"
 #include "test3r/util/error.h"
 #include "test3r/util/testing.h"
@@ -307,5 +308,74 @@ TEST(GlobalAlignerSizes, MixedImageSizes) {
   EXPECT_LT(align::testing::MaxAbsDiff(known.poses_c2w, poses), 1e-4);
   EXPECT_LT(known.final_loss, 1e-2);
 }
+
+namespace {
+
+// The compact store (float16 points, bfloat16 confidences, float16 weights) against the float32
+// path on a synthetic scene of 6 views: the same cameras up to a small fraction of what the
+// alignment itself gets wrong against the ground truth.
+TEST(CompactStore, SameAlignmentAsFloat32) {
+  at::set_num_threads(1);
+  const int n = 6;
+  const std::vector<Edge> edges = MakePairs(n);
+  const SyntheticScene synth = MakeSyntheticScene(n, edges, 48, 64, /*seed=*/3);
+  PairPredictions compact = synth.predictions;
+  compact.Store(PairStorage::kCompact);
+  const int64_t pixels = 2 * static_cast<int64_t>(edges.size()) * 48 * 64;
+  EXPECT_EQ(synth.predictions.Bytes(), 16 * pixels);
+  EXPECT_EQ(compact.Bytes(), 8 * pixels);
+  EXPECT_EQ(compact.pts3d_i[0].scalar_type(), at::kHalf);
+  EXPECT_EQ(compact.conf_j[0].scalar_type(), at::kBFloat16);
+
+  GlobalAlignOptions opt;
+  opt.pnp = RegistrationPnpSolver();
+  const Scene full = GlobalAlign(synth.predictions, opt);
+  const Scene small = GlobalAlign(compact, opt);
+  const CameraErrors diff = CompareCameras(small.poses_c2w, full.poses_c2w);
+  const double extent = Extent(full.poses_c2w.narrow(1, 0, 3).select(2, 3));
+  const double focal = MaxRelDiff(small.focals, full.focals);
+  const double loss = std::abs(small.final_loss / full.final_loss - 1);
+  double depth = 0;
+  for (int i = 0; i < n; ++i)
+    depth = std::max(depth, MaxRelDiff(small.depthmaps[i], full.depthmaps[i]));
+  // Against the ground truth (after a similarity): the alignment's own error.
+  const double gt_extent = Extent(synth.cams_to_world.narrow(1, 0, 3).select(2, 3));
+  const CameraErrors gt_full = CompareCamerasSim3(full.poses_c2w, synth.cams_to_world);
+  const CameraErrors gt_small = CompareCamerasSim3(small.poses_c2w, synth.cams_to_world);
+  std::printf(
+      "compact vs float32: centre %.2e of extent (tol 2.5e-3), rot %.2e deg (tol 0.05), focal rel "
+      "%.2e (tol 2e-3), depth rel %.2e (tol 5e-3), loss rel %.2e (tol 1e-3); vs GT: centre "
+      "%.2e / %.2e of extent, rot %.3f / %.3f deg (compact / float32, tol 1.25x + 0.01)\n",
+      diff.max_center / extent, diff.max_rot_deg, focal, depth, loss,
+      gt_small.max_center / gt_extent, gt_full.max_center / gt_extent, gt_small.max_rot_deg,
+      gt_full.max_rot_deg);
+  EXPECT_LE(diff.max_center, 2.5e-3 * extent);
+  EXPECT_LE(diff.max_rot_deg, 0.05);
+  EXPECT_LE(focal, 2e-3);
+  EXPECT_LE(depth, 5e-3);
+  EXPECT_LE(loss, 1e-3);
+  // No worse against the ground truth than the float32 path.
+  EXPECT_LE(gt_small.max_rot_deg, 1.25 * gt_full.max_rot_deg + 0.01);
+  EXPECT_LE(gt_small.max_center, 1.25 * gt_full.max_center + 0.01 * gt_extent);
+}
+
+// With active adaptors (or off the CPU) the loss runs on autograd ops over float32 stacks made
+// from the compact store: the same value as the kernel on the store itself.
+TEST(CompactStore, AutogradLossMatchesTheKernel) {
+  at::set_num_threads(1);
+  const std::vector<Edge> edges = MakePairs(4);
+  PairPredictions pairs = MakeSyntheticScene(4, edges, 24, 32, /*seed=*/1).predictions;
+  pairs.Store(PairStorage::kCompact);
+  GlobalAlignOptions opt;
+  opt.pnp = RegistrationPnpSolver();
+  GlobalAligner kernel(pairs, opt);
+  kernel.Init();
+  opt.allow_pw_adaptors = true;
+  GlobalAligner ops(pairs, opt);
+  ops.Init();
+  EXPECT_NEAR(ops.Loss().item<double>() / kernel.Loss().item<double>(), 1.0, 1e-5);
+}
+
+}  // namespace
 
 }  // namespace test3r::align

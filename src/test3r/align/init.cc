@@ -192,11 +192,11 @@ MstResult GlobalAligner::InitMst() {
   ScoredEdge first = todo.back();
   todo.pop_back();
   int cur = edge_index.at({first.i, first.j});  // upstream's i_j, kept across iterations
-  res.pts3d[first.i] = m.pred_i[cur].clone();
-  res.pts3d[first.j] = m.pred_j[cur].clone();
+  res.pts3d[first.i] = m.PredI(cur).clone();
+  res.pts3d[first.j] = m.PredJ(cur).clone();
   std::set<int> done = {first.i, first.j};
   poses[first.i] = Eye4(m.fopt);
-  if (!focals[first.i]) focals[first.i] = EstimateFocal(m.pred_i[cur]);
+  if (!focals[first.i]) focals[first.i] = EstimateFocal(m.PredI(cur));
   res.edges.push_back({first.i, first.j});
 
   size_t stalled = 0;  // consecutive re-queued edges (a disconnected tree would loop forever)
@@ -205,20 +205,20 @@ MstResult GlobalAligner::InitMst() {
     todo.pop_back();
     const int i = s.i, j = s.j;
     // Upstream quirk (replicated): the focal of i comes from pred_i of the PREVIOUS edge.
-    if (!focals[i]) focals[i] = EstimateFocal(m.pred_i[cur]);
+    if (!focals[i]) focals[i] = EstimateFocal(m.PredI(cur));
     if (done.count(i)) {
       if (done.count(j)) Fail("minimum spanning tree: edge (", i, ", ", j, ") closes a loop");
       cur = edge_index.at({i, j});
-      const Similarity sim = RigidPointsRegistration(m.pred_i[cur], res.pts3d[i], m.conf_i[cur]);
-      res.pts3d[j] = Geotrf(sim.Matrix().to(m.fopt), m.pred_j[cur]);
+      const Similarity sim = RigidPointsRegistration(m.PredI(cur), res.pts3d[i], m.ConfI(cur));
+      res.pts3d[j] = Geotrf(sim.Matrix().to(m.fopt), m.PredJ(cur));
       done.insert(j);
       res.edges.push_back({i, j});
       if (!poses[i].defined()) poses[i] = sim.Matrix(false).to(m.fopt);
       stalled = 0;
     } else if (done.count(j)) {
       cur = edge_index.at({i, j});
-      const Similarity sim = RigidPointsRegistration(m.pred_j[cur], res.pts3d[j], m.conf_j[cur]);
-      res.pts3d[i] = Geotrf(sim.Matrix().to(m.fopt), m.pred_i[cur]);
+      const Similarity sim = RigidPointsRegistration(m.PredJ(cur), res.pts3d[j], m.ConfJ(cur));
+      res.pts3d[i] = Geotrf(sim.Matrix().to(m.fopt), m.PredI(cur));
       done.insert(i);
       res.edges.push_back({i, j});
       if (!poses[i].defined()) poses[i] = sim.Matrix(false).to(m.fopt);
@@ -239,7 +239,7 @@ MstResult GlobalAligner::InitMst() {
                    [&](int a, int b) { return m.edge_scores[a] > m.edge_scores[b]; });
   for (int e : order) {
     const int i = m.edges[e].first;
-    if (!focals[i]) focals[i] = EstimateFocal(m.pred_i[e]);
+    if (!focals[i]) focals[i] = EstimateFocal(m.PredI(e));
   }
   for (int i = 0; i < n; ++i) {
     if (!poses[i].defined()) {
@@ -247,8 +247,8 @@ MstResult GlobalAligner::InitMst() {
       const int own = m.BestOwnEdge(i);
       const auto [h, w] = m.shapes[i];
       const auto pnp = m.SolvePnp(res.pts3d[i], mask, focals[i], w / 2.0, h / 2.0,
-                                  own >= 0 ? m.pred_i[own] : at::Tensor(),
-                                  own >= 0 ? m.conf_i[own] : at::Tensor());
+                                  own >= 0 ? m.PredI(own) : at::Tensor(),
+                                  own >= 0 ? m.ConfI(own) : at::Tensor());
       if (pnp) {
         focals[i] = pnp->focal;
         poses[i] = pnp->cam_to_world.to(m.fopt);
@@ -274,7 +274,7 @@ MstResult GlobalAligner::InitMst() {
   }
   for (int e = 0; e < m.num_edges; ++e) {
     const int i = m.edges[e].first;
-    m.SetPwPose(e, RigidPointsRegistration(m.pred_i[e], pts3d[i], m.conf_i[e]));
+    m.SetPwPose(e, RigidPointsRegistration(m.PredI(e), pts3d[i], m.ConfI(e)));
   }
   if (m.norm_pw_scale) {
     const at::Tensor factor = (-m.pw_poses.select(1, 7).mean() + std::log(m.opt.base_scale)).exp();
@@ -310,20 +310,20 @@ void GlobalAligner::InitKnownPoses() {
     // kept there for parity; images of different sizes (portrait beside landscape) use view j's
     // own confidence and intrinsics, the camera that sees those pixels.
     const int cam = m.shapes[i] == m.shapes[j] ? i : j;
-    const at::Tensor& conf = cam == i ? m.conf_i[e] : m.conf_j[e];
+    const at::Tensor conf = cam == i ? m.ConfI(e) : m.ConfJ(e);
     const double thr = std::min(m.opt.min_conf_thr, conf.min().item<double>() - 0.1);
     const at::Tensor mask = conf > thr;
     const int own = m.BestOwnEdge(j);
     const auto pnp =
-        m.SolvePnp(m.pred_j[e], mask, focals[cam].item<double>(), pp[cam][0].item<double>(),
-                   pp[cam][1].item<double>(), own >= 0 ? m.pred_i[own] : at::Tensor(),
-                   own >= 0 ? m.conf_i[own] : at::Tensor());
+        m.SolvePnp(m.PredJ(e), mask, focals[cam].item<double>(), pp[cam][0].item<double>(),
+                   pp[cam][1].item<double>(), own >= 0 ? m.PredI(own) : at::Tensor(),
+                   own >= 0 ? m.ConfI(own) : at::Tensor());
     if (!pnp) Fail("init known_poses: PnP failed for edge (", i, ", ", j, ")");
     const at::Tensor rel = torch::stack({Eye4(m.fopt), pnp->cam_to_world.to(m.fopt)});
     const at::Tensor targets = torch::stack({known[i], known[j]});
     const Similarity sim = AlignMultiplePoses(rel, targets);
     m.SetPwPose(e, sim);
-    const double score = m.conf_i[e].mean().item<double>();
+    const double score = m.ConfI(e).mean().item<double>();
     auto it = best.find(i);
     if (it == best.end() || score > std::get<0>(it->second)) best[i] = {score, e, sim.scale};
   }
@@ -332,7 +332,7 @@ void GlobalAligner::InitKnownPoses() {
     if (it == best.end()) Fail("init known_poses: image ", i, " is the first view of no pair");
     const auto [score, e, s] = it->second;
     (void)score;
-    m.SetDepthmap(i, m.pred_i[e].select(-1, 2) * s);
+    m.SetDepthmap(i, m.PredI(e).select(-1, 2) * s);
   }
 }
 

@@ -6,6 +6,50 @@
 
 namespace test3r::align {
 
+PairStorage ParsePairStorage(const std::string& name) {
+  if (name == "float32") return PairStorage::kFloat32;
+  if (name == "compact") return PairStorage::kCompact;
+  Fail("bad pair storage '", name, "' (expected compact or float32)");
+}
+
+const char* ToString(PairStorage storage) {
+  return storage == PairStorage::kCompact ? "compact" : "float32";
+}
+
+at::Tensor CompactPoints(const at::Tensor& pts3d) {
+  constexpr double kHalfMax = 65504;
+  if (pts3d.scalar_type() == at::kHalf) return pts3d.contiguous();
+  return pts3d.detach().clamp(-kHalfMax, kHalfMax).to(at::kHalf).contiguous();
+}
+
+at::Tensor CompactConfidence(const at::Tensor& conf) {
+  return conf.detach().to(at::kBFloat16).contiguous();
+}
+
+void PairPredictions::Store(PairStorage storage) {
+  torch::NoGradGuard no_grad;
+  for (auto* list : {&pts3d_i, &pts3d_j}) {
+    for (at::Tensor& t : *list) {
+      t = storage == PairStorage::kCompact ? CompactPoints(t)
+                                           : t.detach().to(at::kFloat).contiguous();
+    }
+  }
+  for (auto* list : {&conf_i, &conf_j}) {
+    for (at::Tensor& t : *list) {
+      t = storage == PairStorage::kCompact ? CompactConfidence(t)
+                                           : t.detach().to(at::kFloat).contiguous();
+    }
+  }
+}
+
+int64_t PairPredictions::Bytes() const {
+  int64_t bytes = 0;
+  for (const auto* list : {&pts3d_i, &conf_i, &pts3d_j, &conf_j})
+    for (const at::Tensor& t : *list)
+      if (t.defined()) bytes += t.numel() * static_cast<int64_t>(t.element_size());
+  return bytes;
+}
+
 PairPredictions PairPredictions::FromStacked(const at::Tensor& edges, const at::Tensor& pts3d_i,
                                              const at::Tensor& conf_i, const at::Tensor& pts3d_j,
                                              const at::Tensor& conf_j) {

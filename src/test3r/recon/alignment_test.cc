@@ -51,33 +51,38 @@ TEST_F(GaFixture, MstInitWithOpenCvPnpMatchesUpstream) {
 TEST_F(GaFixture, FullAlignmentMatchesUpstreamAndGroundTruth) {
   const at::Tensor gt = f().at("gt.poses");
   const double gt_extent = Extent(f().at("gt.pts3d_world"));
-  for (const std::string run : {"cosine", "linear"}) {
-    const auto start = std::chrono::steady_clock::now();
-    ReconstructOptions options;
-    options.align.schedule = run;
-    const Scene scene = Reconstruct(nullptr, {{}, {}, GaInputs(f())}, options).scene;
-    const double secs =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const double extent = Extent(f().at(run + ".final.pts3d"));
-    const CameraErrors err = CompareCameras(scene.poses_c2w, f().at(run + ".final.im_poses"));
-    const double focal_err = MaxRelDiff(scene.focals, f().at(run + ".final.focals"));
-    const double ref_loss = f().at(run + ".final_loss_returned").item<double>();
-    const double loss_err = std::abs(scene.final_loss / ref_loss - 1);
-    const CameraErrors gt_err = CompareCamerasSim3(scene.poses_c2w, gt);
-    std::printf(
-        "%s full GA (%.2f s incl. init): centre err %.2e of extent (tol 5e-3), rot %.4f "
-        "deg (tol 0.3), focal rel %.2e (tol 5e-3), loss %.8g vs %.8g rel %.2e (tol 1e-2); "
-        "vs GT after Sim3: centre %.2e of extent (tol 2e-2), rot %.3f deg (tol 1)\n",
-        run.c_str(), secs, err.max_center / extent, err.max_rot_deg, focal_err, scene.final_loss,
-        ref_loss, loss_err, gt_err.max_center / gt_extent, gt_err.max_rot_deg);
-    EXPECT_LE(err.max_center, 5e-3 * extent) << run;
-    EXPECT_LE(err.max_rot_deg, 0.3) << run;
-    EXPECT_LE(focal_err, 5e-3) << run;
-    EXPECT_LE(loss_err, 0.01) << run;
-    EXPECT_LE(gt_err.max_center, 0.02 * gt_extent) << run;
-    EXPECT_LE(gt_err.max_rot_deg, 1.0) << run;
-    // GT focal is 60.
-    EXPECT_NEAR(scene.focals.mean().item<double>() / f().at("gt.focal").item<double>(), 1.0, 0.01);
+  // float32 is the parity run; the compact store (the default) meets the same tolerances.
+  for (const std::string storage : {"float32", "compact"}) {
+    for (const std::string run : {"cosine", "linear"}) {
+      const auto start = std::chrono::steady_clock::now();
+      ReconstructOptions options;
+      options.align.schedule = run;
+      options.pair_storage = storage;
+      const Scene scene = Reconstruct(nullptr, {{}, {}, GaInputs(f())}, options).scene;
+      const double secs =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const double extent = Extent(f().at(run + ".final.pts3d"));
+      const CameraErrors err = CompareCameras(scene.poses_c2w, f().at(run + ".final.im_poses"));
+      const double focal_err = MaxRelDiff(scene.focals, f().at(run + ".final.focals"));
+      const double ref_loss = f().at(run + ".final_loss_returned").item<double>();
+      const double loss_err = std::abs(scene.final_loss / ref_loss - 1);
+      const CameraErrors gt_err = CompareCamerasSim3(scene.poses_c2w, gt);
+      std::printf(
+          "%s %s full GA (%.2f s incl. init): centre err %.2e of extent (tol 5e-3), rot %.4f "
+          "deg (tol 0.3), focal rel %.2e (tol 5e-3), loss %.8g vs %.8g rel %.2e (tol 1e-2); "
+          "vs GT after Sim3: centre %.2e of extent (tol 2e-2), rot %.3f deg (tol 1)\n",
+          storage.c_str(), run.c_str(), secs, err.max_center / extent, err.max_rot_deg, focal_err,
+          scene.final_loss, ref_loss, loss_err, gt_err.max_center / gt_extent, gt_err.max_rot_deg);
+      EXPECT_LE(err.max_center, 5e-3 * extent) << run << " " << storage;
+      EXPECT_LE(err.max_rot_deg, 0.3) << run << " " << storage;
+      EXPECT_LE(focal_err, 5e-3) << run << " " << storage;
+      EXPECT_LE(loss_err, 0.01) << run << " " << storage;
+      EXPECT_LE(gt_err.max_center, 0.02 * gt_extent) << run << " " << storage;
+      EXPECT_LE(gt_err.max_rot_deg, 1.0) << run << " " << storage;
+      // GT focal is 60.
+      EXPECT_NEAR(scene.focals.mean().item<double>() / f().at("gt.focal").item<double>(), 1.0,
+                  0.01);
+    }
   }
 }
 

@@ -68,15 +68,31 @@ bool AllSameShape(const std::vector<at::Tensor>& images) {
   return true;
 }
 
-// Appends the per-pair slices of one decoder batch (float32, the batch's device).
+// Appends the per-pair slices of one decoder batch (the batch's device) in `storage`, after
+// checking that they are finite (the compact points are clamped).
 void AppendBatch(const model::HeadOutput& h1, const model::HeadOutput& h2,
-                 align::PairPredictions* out) {
+                 align::PairStorage storage, align::PairPredictions* out) {
   const int64_t b = h1.pts3d.size(0);
+  const bool compact = storage == align::PairStorage::kCompact;
+  if (!h1.conf.defined() || !h2.conf.defined())
+    Fail("inference: the model has no confidence output (conf_mode), which alignment needs");
   for (int64_t k = 0; k < b; ++k) {
-    out->pts3d_i.push_back(h1.pts3d[k].to(torch::kFloat32).contiguous());
-    out->conf_i.push_back(h1.conf[k].to(torch::kFloat32).contiguous());
-    out->pts3d_j.push_back(h2.pts3d[k].to(torch::kFloat32).contiguous());
-    out->conf_j.push_back(h2.conf[k].to(torch::kFloat32).contiguous());
+    const align::Edge& edge = out->edges[out->pts3d_i.size()];
+    const std::string pair =
+        "pair (" + std::to_string(edge.first) + ", " + std::to_string(edge.second) + ")";
+    CheckFiniteOutput(h1.pts3d[k], h1.conf[k], pair + " first image");
+    CheckFiniteOutput(h2.pts3d[k], h2.conf[k], pair + " second image");
+    if (compact) {
+      out->pts3d_i.push_back(align::CompactPoints(h1.pts3d[k]));
+      out->conf_i.push_back(align::CompactConfidence(h1.conf[k]));
+      out->pts3d_j.push_back(align::CompactPoints(h2.pts3d[k]));
+      out->conf_j.push_back(align::CompactConfidence(h2.conf[k]));
+    } else {
+      out->pts3d_i.push_back(h1.pts3d[k].to(torch::kFloat32).contiguous());
+      out->conf_i.push_back(h1.conf[k].to(torch::kFloat32).contiguous());
+      out->pts3d_j.push_back(h2.pts3d[k].to(torch::kFloat32).contiguous());
+      out->conf_j.push_back(h2.conf[k].to(torch::kFloat32).contiguous());
+    }
   }
 }
 
@@ -197,19 +213,13 @@ align::PairPredictions DecodePairs(model::Dust3r& net, const std::vector<model::
     const model::HeadOutput h2 = net->head(2, d.view2, e2.height, e2.width);
     if (!h1.conf.defined() || !h2.conf.defined())
       Fail("inference: the model has no confidence output (conf_mode), which alignment needs");
-    AppendBatch(h1, h2, &out);
+    AppendBatch(h1, h2, options.storage, &out);
     st.pairs_decoded += static_cast<int>(parts1.size());
     ++st.decoder_batches;
     if (progress) progress(std::min(total, s + batch), total);
   }
   Sync(device);
   st.decoder_seconds += Since(start);
-  for (size_t e = 0; e < edges.size(); ++e) {
-    const std::string pair =
-        "pair (" + std::to_string(edges[e].first) + ", " + std::to_string(edges[e].second) + ")";
-    CheckFiniteOutput(out.pts3d_i[e], out.conf_i[e], pair + " first image");
-    CheckFiniteOutput(out.pts3d_j[e], out.conf_j[e], pair + " second image");
-  }
   return out;
 }
 
@@ -262,7 +272,7 @@ align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at:
       x2.push_back(As4d(images[edges[e].second], edges[e].second).to(device));
     }
     const model::PairOutput o = net->forward(torch::cat(x1), torch::cat(x2));
-    AppendBatch(o.view1, o.view2, &out);
+    AppendBatch(o.view1, o.view2, options.storage, &out);
     st.images_encoded += static_cast<int>(2 * x1.size());
     st.encoder_batches += SameShape(x1[0], x2[0]) ? 1 : 2;
     st.pairs_decoded += static_cast<int>(x1.size());

@@ -23,6 +23,9 @@ struct InferenceOptions {
   // TuneMallocForTensorLoops (util/memory.h, glibc): keep freed large blocks instead of returning
   // them to the OS and page-faulting them in again for the next batch (as the global aligner does).
   bool tune_malloc = true;
+  // How the predictions are returned: float32 (the network's values) or compact (float16 points,
+  // bfloat16 confidences, converted per decoder batch; align::PairStorage).
+  align::PairStorage storage = align::PairStorage::kFloat32;
 };
 
 // What a pass did: tests and the benchmark check images_encoded == number of distinct images.
@@ -49,8 +52,8 @@ model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const 
 
 // images: one [1, 3, H, W] (or [3, H, W]) tensor per image, normalised as image::Image::tensor;
 // they are moved to the model's device. Tensors sharing storage (a duplicated single image) are
-// encoded once. Edges index `images`. The predictions are float32 on the model's device, in the
-// order of `edges`. Runs without autograd.
+// encoded once. Edges index `images`. The predictions are on the model's device in
+// options.storage (float32 unless asked), in the order of `edges`. Runs without autograd.
 align::PairPredictions InferPairs(model::Dust3r& net, const std::vector<at::Tensor>& images,
                                   const std::vector<align::Edge>& edges,
                                   const InferenceOptions& options = {},

@@ -70,6 +70,12 @@ void ApplyFocalPriors(const std::vector<double>& priors, bool fixed, int num_ima
   }
 }
 
+// The storage of the pair predictions: options.pair_storage, except float32 for the one pair the
+// pair viewer takes (nothing to save there).
+align::PairStorage PairStorageFor(const ReconstructOptions& o, const std::vector<align::Edge>& e) {
+  return IsOnePair(e) ? align::PairStorage::kFloat32 : align::ParsePairStorage(o.pair_storage);
+}
+
 align::Scene Align(const align::PairPredictions& predictions,
                    const std::vector<image::Image>& images, const ReconstructOptions& o,
                    const align::GlobalAlignOptions& ga, const align::ProgressCallback& progress,
@@ -115,6 +121,8 @@ void ReconstructOptions::Validate() const {
   const bool prior = focal_prior == "exif";
   if (prior && focal > 0) FailOption("focal_prior", focal_prior, "give it or a focal, not both");
   if (focal_fixed && !prior) FailOption("focal_fixed", "true", "needs a focal prior (exif)");
+  if (pair_storage != "compact" && pair_storage != "float32")
+    FailOption("pair_storage", pair_storage, "expected compact or float32");
 }
 
 std::vector<double> FocalPriors(const std::vector<image::Image>& images,
@@ -227,6 +235,7 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
   if (input.predictions) {
     if (o.ttt) Fail("Test3R needs the network; saved pair predictions cannot be tuned");
     r.predictions = std::move(*input.predictions);
+    r.predictions.Store(PairStorageFor(o, r.predictions.edges));
     r.pairs = r.predictions.edges;
     r.images = std::move(input.images);
   } else {
@@ -254,13 +263,14 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
 
   if (!input.predictions) {
     model::Dust3r& model = *net;
+    InferenceOptions inference = o.inference;
     std::vector<at::Tensor> tensors;
     for (const auto& im : r.images) tensors.push_back(im.tensor);
     // The retrieval graph's encodings are those of the inference when no tuning comes between.
     std::vector<model::Encoded> encoded;
     start = Clock::now();
     if (align::NeedsSimilarity(r.scene_graph)) {
-      encoded = EncodeImages(model, tensors, o.inference, &r.inference);
+      encoded = EncodeImages(model, tensors, inference, &r.inference);
       const align::ImageSimilarity similarity = ImageSimilarities(encoded);
       r.pairs = MakeScenePairs(r, o, &similarity);
       if (o.ttt) encoded.clear();
@@ -282,10 +292,11 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
     r.seconds.ttt = Since(start);
 
     start = Clock::now();
-    r.predictions = encoded.empty() ? InferPairs(model, tensors, r.pairs, o.inference, &r.inference,
+    inference.storage = PairStorageFor(o, r.pairs);
+    r.predictions = encoded.empty() ? InferPairs(model, tensors, r.pairs, inference, &r.inference,
                                                  hooks.inference_progress)
-                                    : DecodePairs(model, encoded, r.pairs, o.inference,
-                                                  &r.inference, hooks.inference_progress);
+                                    : DecodePairs(model, encoded, r.pairs, inference, &r.inference,
+                                                  hooks.inference_progress);
     r.seconds.inference += Since(start);
     if (hooks.after_inference) hooks.after_inference(r);
   }
@@ -328,7 +339,11 @@ OptionTable AlignmentOptionTable(ReconstructOptions* o, bool scene) {
               {"clean-depth", &o->clean_depth,
                "lower the confidence of points in front of more confident views (upstream "
                "clean_pointcloud)"},
-              {"mask-sky", &o->mask_sky, "drop sky pixels (upstream's HSV sky segmentation)"}});
+              {"mask-sky", &o->mask_sky, "drop sky pixels (upstream's HSV sky segmentation)"},
+              {"pair-storage", &o->pair_storage,
+               "how the pair predictions are held until aligned: compact (float16 points, "
+               "bfloat16 confidences: 8 bytes per pixel and view) or float32 (16)",
+               "pair_storage"}});
   return t;
 }
 

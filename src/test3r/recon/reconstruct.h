@@ -30,8 +30,12 @@ struct ReconstructOptions {
   int size = 0;                      // network input: 0 = the model's own (ModelConfig::Input)
   bool square_ok = false;            // keep square images square (upstream square_ok)
   std::string scene_graph = "auto";  // align::MakePairs (auto: ResolveSceneGraph); symmetrised
-  InferenceOptions inference;        // batch_size 8
-  align::GlobalAlignOptions align;   // niter 300, lr 0.01, cosine, min_conf_thr 3, mst, ...
+  InferenceOptions inference;        // batch_size 8 (its storage is pair_storage's)
+  // How the pair predictions are held from the inference to the end of the global alignment
+  // (align::PairStorage): "compact" (float16 points, bfloat16 confidences, 8 bytes per pixel and
+  // view) or "float32" (16 bytes). The pair viewer's one pair stays float32.
+  std::string pair_storage = "compact";
+  align::GlobalAlignOptions align;  // niter 300, lr 0.01, cosine, min_conf_thr 3, mst, ...
   // Use the pair viewer (no optimisation) for two images, as the demo does; it is skipped when
   // poses or focals are known (the optimiser is the one that uses them).
   bool pair_viewer_for_two = true;
