@@ -89,7 +89,8 @@ if(NOT TEST3R_CORE_ONLY)
   endif()
   test3r_module(recon    DEPS test3r_model test3r_ttt test3r_pose test3r_image)
   include(cmake/Viewer.cmake)  # test3r_viewer: the browser page, with three.js embedded
-  test3r_module(exporter DEPS test3r_align test3r_image test3r_io test3r_viewer TinyGLTF::TinyGLTF)
+  test3r_module(exporter DEPS test3r_align test3r_image test3r_io test3r_viewer TinyGLTF::TinyGLTF
+                         Open3D::Open3D)
   test3r_module(synth    DEPS test3r_util ${OpenCV_LIBS})
   test3r_module(eval     DEPS test3r_recon Open3D::Open3D TEST_DEPS test3r_synth)
   test3r_module(train    DEPS test3r_eval TEST_DEPS test3r_synth)

@@ -4,6 +4,7 @@
 #include <pybind11/stl/filesystem.h>
 #include <torch/torch.h>
 
+#include <cmath>
 #include <filesystem>
 #include <optional>
 
@@ -104,7 +105,8 @@ PyScene Reconstruct(Model& m, const py::object& images, std::optional<int> size,
   throw Error(e.Message(ReconstructKeyword(e.option())));
 }
 
-py::list Export(const PyScene& s, const Path& out_dir, bool viewer, bool overwrite) {
+py::list Export(const PyScene& s, const Path& out_dir, bool viewer, bool overwrite, bool mesh,
+                double mesh_voxel) {
   const recon::ReconstructResult& r = s.result;
   // What the CLI writes: AlignmentFlags::Exports (tools/alignment_flags.cc) with default flags.
   exporter::ExportOptions e;
@@ -112,6 +114,10 @@ py::list Export(const PyScene& s, const Path& out_dir, bool viewer, bool overwri
   e.pair_viewer = r.used_pair_viewer;
   e.viewer = viewer;
   e.overwrite = overwrite;
+  e.mesh = mesh;
+  if (!(mesh_voxel >= 0) || !std::isfinite(mesh_voxel))
+    throw Error("mesh_voxel " + std::to_string(mesh_voxel) + " must be >= 0 (0: automatic)");
+  e.mesh_voxel = mesh_voxel;
   e.run_info = recon::DescribeRun(r, s.options);
   exporter::ExportSummary summary;
   {
@@ -209,9 +215,11 @@ void RegisterScene(py::module_& m) {
           },
           "with ttt=True: mean |X1 - X2| over the triplets (before, after); else None")
       .def("export", &Export, py::arg("out_dir"), py::arg("viewer") = true,
-           py::arg("overwrite") = false,
+           py::arg("overwrite") = false, py::arg("mesh") = false, py::arg("mesh_voxel") = 0.0,
            "Writes the files of `test3r reconstruct --out` (scene.npz/ply/glb, cameras.json,\n"
-           "sparse/0, depth/, conf/, preview/, viewer.html); returns their relative paths.\n"
+           "sparse/0, depth/, conf/, preview/, viewer.html; with mesh=True also mesh.ply and\n"
+           "mesh.glb, the TSDF of the confident depth maps at voxel mesh_voxel, 0: automatic);\n"
+           "returns their relative paths.\n"
            "A folder holding an earlier run's outputs is refused unless overwrite=True, which\n"
            "replaces them (removing the files that run recorded and this one does not write).");
 

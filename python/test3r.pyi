@@ -135,7 +135,14 @@ class Scene:
     def seconds(self) -> Dict[str, float]: ...
     @property
     def ttt_consistency(self) -> Optional[Tuple[float, float]]: ...
-    def export(self, out_dir: PathLike, viewer: bool = True, overwrite: bool = False) -> List[str]: ...
+    def export(
+        self,
+        out_dir: PathLike,
+        viewer: bool = True,
+        overwrite: bool = False,
+        mesh: bool = False,
+        mesh_voxel: float = 0.0,
+    ) -> List[str]: ...
 
 def reconstruct(
     model: Model,

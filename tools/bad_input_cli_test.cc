@@ -148,6 +148,8 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
       {"--viewer-points 0", "reconstruct " + model + pair + "--viewer-points 0 --out {D}/out",
        "--viewer-points 0: must be in [1, "},
       {"demo --viewer-points 0", "demo --out {D}/out --viewer-points 0", "--viewer-points 0"},
+      {"--mesh-voxel -1", "reconstruct " + model + pair + "--mesh --mesh-voxel -1 --out {D}/out",
+       "--mesh-voxel -1: must be in [0, "},
       {"--save-pairs onto an existing file",
        "reconstruct " + model + pair + "--save-pairs {D}/afile --out {D}/out",
        "--save-pairs {D}/afile: the file exists: pass --overwrite to replace it"},
@@ -157,6 +159,18 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
     const CliResult r = RunCli(Expand(c.args, dir));
     ExpectOneLineError(r, Expand(c.fragment, dir));
     EXPECT_NE(r.rc, -1) << "killed by a signal";
+    EXPECT_FALSE(fs::exists(dir + "/out")) << "an output was written";
+  }
+  {
+    // Found only after the alignment (the voxel is checked against the scene's extent): the error
+    // is the last line, after the progress lines, and the run writes nothing.
+    SCOPED_TRACE("--mesh-voxel too large");
+    const CliResult r = RunCli(Expand(
+        "reconstruct " + model + pair + "--niter 2 --mesh --mesh-voxel 1e8 --out {D}/out", dir));
+    EXPECT_NE(r.rc, 0);
+    const std::string last = r.err.substr(r.err.rfind('\n', r.err.size() - 2) + 1);
+    EXPECT_EQ(last.rfind("test3r: error: --mesh-voxel 1e+08 is too large for the scene", 0), 0u)
+        << r.err;
     EXPECT_FALSE(fs::exists(dir + "/out")) << "an output was written";
   }
   EXPECT_EQ(ReadFile(dir + "/afile"), "x");  // --save-pairs did not replace it

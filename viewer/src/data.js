@@ -82,7 +82,21 @@ export async function decodeScene(desc) {
       scene.rgb.length !== 3 * offset) {
     throw new Error(`scene "${desc.name}": the embedded arrays do not match its image counts`);
   }
+  scene.mesh = desc.mesh ? await decodeMesh(desc.mesh, desc.name) : null;
   return scene;
+}
+
+// A triangle mesh (reconstruct --mesh): vertices, their colours, 3 vertex indices per triangle.
+export async function decodeMesh(desc, name = '') {
+  const [xyz, rgb, triangles] = await Promise.all([
+    decodeBase64(desc.xyz), decodeBase64(desc.rgb), decodeBase64(desc.triangles)]);
+  const mesh = {xyz: new Float32Array(xyz), rgb: new Uint8Array(rgb), triangles: new Uint32Array(triangles)};
+  const vertices = mesh.xyz.length / 3;
+  if (mesh.rgb.length !== mesh.xyz.length || mesh.triangles.length % 3 !== 0 ||
+      mesh.triangles.some((t) => t >= vertices)) {
+    throw new Error(`scene "${name}": the embedded mesh is inconsistent`);
+  }
+  return mesh;
 }
 
 export async function decodeCloud(desc) {

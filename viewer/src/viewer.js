@@ -165,6 +165,20 @@ async function loadTexture(jpegBase64) {
   }
 }
 
+// The TSDF mesh, unlit in its vertex colours (they are the images' pixels), both sides drawn;
+// hidden until the mesh toggle is on.
+function makeMesh(mesh) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(mesh.xyz, 3));
+  geometry.setAttribute('color', new THREE.BufferAttribute(mesh.rgb, 3, true));
+  geometry.setIndex(new THREE.BufferAttribute(mesh.triangles, 1));
+  const object = new THREE.Mesh(geometry,
+    new THREE.MeshBasicMaterial({vertexColors: true, side: THREE.DoubleSide}));
+  object.frustumCulled = false;
+  object.visible = false;
+  return object;
+}
+
 // One reconstruction in its own three.js scene.
 class SceneView {
   constructor(data, pointSize) {
@@ -195,6 +209,8 @@ class SceneView {
     this.sample = viewSample(data.xyz, this.axes, this.depth);
     this.rigs = [];
     this.drawn = 0;
+    this.mesh = data.mesh ? makeMesh(data.mesh) : null;
+    if (this.mesh) this.root.add(this.mesh);
   }
 
   async addCameras() {
@@ -485,6 +501,13 @@ class App {
       }
     });
     $('reset-view').addEventListener('click', () => this.resetView());
+    if (this.views.some((v) => v.mesh)) {
+      $('mesh-row').hidden = false;
+      $('show-mesh').addEventListener('change', (e) => {
+        for (const v of this.views) if (v.mesh) v.mesh.visible = e.target.checked;
+        this.requestRender();
+      });
+    }
     if (this.groundTruth) {
       $('ground-truth-row').hidden = false;
       $('show-ground-truth').addEventListener('change', (e) => {
@@ -599,6 +622,8 @@ class App {
         return out;
       },
       viewports: () => this.viewports(),
+      meshes: () => this.views.map((v) => (v.mesh ?
+        {triangles: v.mesh.geometry.index.count / 3, visible: v.mesh.visible} : null)),
       lookThrough: (view, camera) => this.lookThrough(view, camera),
     };
   }

@@ -256,6 +256,41 @@ test('the comparison page shows every scene, the metrics and the ground-truth to
   await page.close();
 });
 
+test('a page with a mesh draws it only when the mesh toggle is on', async () => {
+  const {page, problems} = await open('mesh.html');
+  await waitReady(page);
+  assert.equal(await page.locator('#mesh-row').isHidden(), false);
+  assert.deepEqual(await page.evaluate(() => window.test3rViewer.meshes()),
+    [{triangles: expected.meshTriangles, visible: false}]);
+  await setAll(page, '.image-points', false);
+  await page.locator('#show-cameras').setChecked(false);
+  const box = await canvasBox(page);
+  const painted = async () => {
+    await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+    const png = decodePng(await page.screenshot());
+    let n = 0;
+    for (let y = Math.ceil(box.y); y < box.y + box.height; y += 4)
+      for (let x = Math.ceil(box.x); x < box.x + box.width; x += 4) if (differs(png.at(x, y))) ++n;
+    return n;
+  };
+  const hidden = await painted();
+  await page.locator('#show-mesh').setChecked(true);
+  const shown = await painted();
+  assert.ok(shown > hidden + 1000, `mesh on: ${shown} painted samples, off: ${hidden}`);
+  assert.deepEqual(await page.evaluate(() => window.test3rViewer.meshes()),
+    [{triangles: expected.meshTriangles, visible: true}]);
+  assert.deepEqual(problems, []);
+  await page.close();
+});
+
+test('a page without a mesh has no mesh toggle', async () => {
+  const {page} = await open('sample.html');
+  await waitReady(page);
+  assert.equal(await page.locator('#mesh-row').isHidden(), true);
+  assert.deepEqual(await page.evaluate(() => window.test3rViewer.meshes()), [null]);
+  await page.close();
+});
+
 // A page that `test3r reconstruct` wrote (run_browser_tests.sh makes one when given the CLI).
 const reconstruction = process.env.TEST3R_RECONSTRUCTION;
 test('viewer.html of test3r reconstruct draws scene.ply\'s points at the export threshold',

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <sstream>
 
 #include "test3r/align/geometry.h"
@@ -31,7 +32,8 @@ namespace {
 const std::vector<std::string> kSceneOutputNames = {
     "scene.npz", "scene.ply",    "scene.glb",       "viewer.html",
     "sparse",    "cameras.json", "transforms.json", internal::kNerfstudioImages,
-    "depth",     "conf",         "preview"};
+    "depth",     "conf",         "preview",         "mesh.ply",
+    "mesh.glb"};
 const std::vector<std::string> kPairOutputNames = {"pts3d_1.npy", "conf_1.npy", "pts3d_2.npy",
                                                    "conf_2.npy", "preview.ply"};
 
@@ -236,6 +238,10 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
                           const std::string& out_dir, const ExportOptions& options) {
   torch::NoGradGuard no_grad;
   const std::vector<View> views = internal::PrepareViews(scene, images);
+  const internal::Points points = internal::MaskedPoints(views);
+  // The mesh's voxel first: a scene it cannot mesh fails before the folder is touched.
+  const double voxel =
+      options.mesh ? internal::ChooseMeshVoxel(views, points, options.mesh_voxel) : 0;
   OutputFolder folder(out_dir, kSceneOutputNames, options.overwrite, ImageFiles(images));
   const fs::path out(folder.staging());
   ExportSummary summary;
@@ -243,7 +249,6 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
     summary.files.push_back(r);
     return (out / r).string();
   };
-  const internal::Points points = internal::MaskedPoints(views);
   summary.points = points.size();
 
   if (options.npz) WriteNpz(views, scene, rel("scene.npz"));
@@ -252,13 +257,23 @@ ExportSummary ExportScene(const align::Scene& scene, const std::vector<image::Im
     const std::string bytes = internal::GlbBytes(views, points, options.cam_size);
     WriteFileAtomic(rel("scene.glb"), bytes);
   }
+  std::optional<internal::Mesh> mesh;
+  if (options.mesh) {
+    mesh = internal::FuseMesh(views, voxel);
+    internal::WriteMeshPly(*mesh, rel("mesh.ply"));
+    WriteFileAtomic(rel("mesh.glb"), internal::MeshGlbBytes(views, *mesh));
+    summary.mesh_vertices = mesh->num_vertices();
+    summary.mesh_triangles = mesh->num_triangles();
+    summary.mesh_voxel = mesh->voxel;
+  }
   if (options.viewer) {
     viewer::ViewerOptions page;
     page.max_points = options.viewer_points;
     page.conf_threshold = options.min_conf_thr;
     page.title = "test3r: " + fs::path(out_dir).lexically_normal().filename().string();
-    viewer::WriteViewerHtml(rel("viewer.html"),
-                            viewer::MakeViewerScene(scene, images, options.run_info), page);
+    viewer::ViewerScene page_scene = viewer::MakeViewerScene(scene, images, options.run_info);
+    if (mesh) page_scene.mesh = viewer::ViewerMesh{mesh->xyz, mesh->rgb, mesh->triangles};
+    viewer::WriteViewerHtml(rel("viewer.html"), page_scene, page);
   }
   if (options.colmap) {
     MakeDir(out / "sparse" / "0");
@@ -415,7 +430,14 @@ OptionTable ExportOptionTable(ExportOptions* o) {
               .Range(0, 100000000),
           OptionSpec{"viewer-points", &o->viewer_points,
                      "at most this many points in viewer.html (a uniform subsample above)"}
-              .Range(1, kMaxViewerPoints)};
+              .Range(1, kMaxViewerPoints),
+          {"mesh", &o->mesh,
+           "also fuse the confident depth maps into a TSDF and write mesh.ply and mesh.glb (and "
+           "a mesh toggle in viewer.html)"},
+          OptionSpec{"mesh-voxel", &o->mesh_voxel,
+                     "TSDF voxel size in scene units with --mesh (0 = twice the pixel footprint at "
+                     "the median depth)"}
+              .Range(0, 1e9)};
 }
 
 std::string DescribeExport(const ExportSummary& s, const std::string& out) {
@@ -423,8 +445,11 @@ std::string DescribeExport(const ExportSummary& s, const std::string& out) {
   std::ostringstream text;
   text << "wrote " << s.files.size() << " files to " << out << " (scene.npz, scene.ply " << s.points
        << " points, scene.glb, cameras.json, sparse/0 with " << s.colmap_points
-       << " points, transforms.json, depth/, conf/, preview/" << (page ? ", viewer.html" : "")
-       << ")\n";
+       << " points, transforms.json, depth/, conf/, preview/" << (page ? ", viewer.html" : "");
+  if (s.mesh_triangles > 0)
+    text << ", mesh.ply and mesh.glb " << s.mesh_triangles << " triangles at voxel "
+         << s.mesh_voxel;
+  text << ")\n";
   if (page) text << "open " << out << "/viewer.html in a browser to see the reconstruction\n";
   return text.str();
 }

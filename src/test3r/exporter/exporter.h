@@ -17,6 +17,9 @@
 //                                pixels, for resized inputs; the input file itself otherwise
 //   viewer.html                  the self-contained browser page (viewer/): every point with its
 //                                confidence, the cameras with their images, the run's numbers
+//                                (and the mesh as a toggle, with --mesh)
+//   mesh.ply, mesh.glb           with --mesh only: the masked depth maps fused in a TSDF (Open3D),
+//                                triangles with vertex colours (and normals in the PLY)
 // <i> is the image index written with three digits (000, 001, ...).
 
 #include <ATen/core/Tensor.h>
@@ -45,16 +48,20 @@ struct ExportOptions {
   bool viewer = true;              // viewer.html
   bool overwrite = false;          // replace an earlier run's outputs (util/output_folder.h)
   size_t viewer_points = 500000;   // points in viewer.html (a uniform subsample above this)
+  bool mesh = false;               // mesh.ply and mesh.glb (TSDF fusion of the masked depth maps)
+  double mesh_voxel = 0;           // TSDF voxel in scene units; 0 = twice a pixel's footprint
   nlohmann::json run_info = nlohmann::json::object();  // the page's panel (recon::DescribeRun)
 };
 
-// overwrite, cam-size, colmap-points, viewer-points.
+// overwrite, cam-size, colmap-points, viewer-points, mesh, mesh-voxel.
 OptionTable ExportOptionTable(ExportOptions* options);
 
 struct ExportSummary {
   std::vector<std::string> files;  // every file written, relative to out_dir
   size_t points = 0;               // masked points (scene.ply / scene.glb)
   size_t colmap_points = 0;
+  size_t mesh_vertices = 0, mesh_triangles = 0;  // with options.mesh
+  double mesh_voxel = 0;                         // the voxel used
 };
 
 // "wrote N files to OUT (scene.npz, scene.ply P points, ...)" and, with a viewer page, how to

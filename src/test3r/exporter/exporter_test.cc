@@ -453,6 +453,77 @@ TEST_F(Export, ImagesWithoutPixelsAreGrey) {
   EXPECT_EQ(a.count("rgb_0"), 0u);
 }
 
+// --mesh: the TSDF of exact depth maps lies on the synthetic wall z = 4 + 0.2 sin(1.5 x) cos(1.5 y)
+// (world frame), to a fraction of the voxel; mesh.glb holds the same triangles; the page embeds
+// the mesh for its toggle.
+TEST_F(Export, MeshLiesOnTheSurfaceOfTheDepthMaps) {
+  for (auto& m : scene_.masks) m.fill_(true);
+  ExportOptions options;
+  options.mesh = true;
+  const ExportSummary s = ExportScene(scene_, images_, Out(), options);
+  ASSERT_GT(s.mesh_triangles, 100u);
+  // Automatic voxel: twice a pixel's footprint at the median depth (about 4 / focal).
+  EXPECT_NEAR(s.mesh_voxel, 2 * 4.0 / focal_, 0.2 * 2 * 4.0 / focal_);
+  EXPECT_EQ(s.files.size(), 9u + 6u * kN + 2u);
+  const io::PointCloud ply = io::ReadPly(Out() + "/mesh.ply");  // the vertices
+  ASSERT_EQ(ply.size(), s.mesh_vertices);
+  EXPECT_EQ(ply.normals.size(), 3 * ply.size());
+  EXPECT_EQ(ply.rgb.size(), 3 * ply.size());
+  std::vector<double> error;
+  for (size_t k = 0; k < ply.size(); ++k) {
+    const double x = ply.xyz[3 * k], y = ply.xyz[3 * k + 1], z = ply.xyz[3 * k + 2];
+    error.push_back(std::abs(z - (4 + 0.2 * std::sin(1.5 * x) * std::cos(1.5 * y))));
+  }
+  std::sort(error.begin(), error.end());
+  EXPECT_LT(error[error.size() / 2], 0.1 * s.mesh_voxel);
+  EXPECT_LT(error.back(), 0.5 * s.mesh_voxel);
+
+  const std::string bytes = ReadFile(Out() + "/mesh.glb");
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
+                                          reinterpret_cast<const unsigned char*>(bytes.data()),
+                                          static_cast<unsigned>(bytes.size())))
+      << err;
+  ASSERT_EQ(model.meshes.size(), 1u);
+  const auto& prim = model.meshes[0].primitives[0];
+  EXPECT_EQ(prim.mode, TINYGLTF_MODE_TRIANGLES);
+  EXPECT_EQ(model.accessors[prim.indices].count, 3 * s.mesh_triangles);
+  EXPECT_EQ(model.accessors[prim.attributes.at("POSITION")].count, s.mesh_vertices);
+  EXPECT_NE(ReadFile(Out() + "/viewer.html").find("\"triangles\""), std::string::npos);
+}
+
+TEST_F(Export, MeshOnlyWhenAskedAndItsVoxelChecked) {
+  ExportScene(scene_, images_, Out());
+  EXPECT_FALSE(fs::exists(Out() + "/mesh.ply"));
+  EXPECT_EQ(ReadFile(Out() + "/viewer.html").find("\"triangles\""), std::string::npos);
+  ExportOptions options;
+  options.mesh = true;
+  options.overwrite = true;
+  options.mesh_voxel = 100;  // larger than the scene
+  try {
+    ExportScene(scene_, images_, dir_ + "/big", options);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--mesh-voxel 100 is too large"), std::string::npos)
+        << e.what();
+  }
+  options.mesh_voxel = 1e-6;  // millions of voxels across
+  EXPECT_THROW(ExportScene(scene_, images_, dir_ + "/small", options), Error);
+  options.mesh_voxel = 0;
+  for (auto& m : scene_.masks) m.fill_(false);  // nothing confident
+  try {
+    ExportScene(scene_, images_, dir_ + "/empty", options);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no point is above the confidence threshold"),
+              std::string::npos)
+        << e.what();
+  }
+  for (const char* d : {"/big", "/small", "/empty"}) EXPECT_FALSE(fs::exists(dir_ + d)) << d;
+}
+
 TEST(Intrinsics, OriginalAndQuaternionConventions) {
   image::Image im;
   im.scale_x = 0.25;

@@ -1,6 +1,7 @@
 // scene.glb: the masked points as a POINTS primitive with vertex colours and one LINES frustum per
 // camera, in upstream's demo frame: the scene is moved by inv(c2w_0 @ OPENGL @ roty(180)), i.e.
-// into camera 0's frame with x and y negated, so that glTF's y axis points up.
+// into camera 0's frame with x and y negated, so that glTF's y axis points up. mesh.glb: the TSDF
+// mesh (mesh.cc) as TRIANGLES in the same frame, so the two files overlay.
 
 #include <tiny_gltf.h>
 #include <torch/torch.h>
@@ -140,15 +141,51 @@ void AddMeshNode(tinygltf::Model& model, tinygltf::Primitive prim, const std::st
   model.scenes[0].nodes.push_back(static_cast<int>(model.nodes.size()) - 1);
 }
 
-}  // namespace
-
-std::string GlbBytes(const std::vector<View>& views, const Points& points, double cam_size) {
+tinygltf::Model EmptyModel() {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "test3r";
   model.buffers.resize(1);
   model.scenes.resize(1);
   model.defaultScene = 0;
+  return model;
+}
+
+std::string Serialise(tinygltf::Model& model, const char* name) {
+  std::ostringstream stream;
+  tinygltf::TinyGLTF writer;
+  if (!writer.WriteGltfSceneToStream(&model, stream, false, true)) Fail("cannot serialise ", name);
+  return stream.str();
+}
+
+}  // namespace
+
+std::string MeshGlbBytes(const std::vector<View>& views, const Mesh& mesh) {
+  tinygltf::Model model = EmptyModel();
+  const Affine t = SceneTransform(views[0].cam_to_world);
+  const size_t n = mesh.num_vertices();
+  std::vector<float> xyz(3 * n);
+  std::vector<uint8_t> rgba(4 * n);
+  for (size_t k = 0; k < n; ++k) {
+    const double p[3] = {mesh.xyz[3 * k], mesh.xyz[3 * k + 1], mesh.xyz[3 * k + 2]};
+    t.Apply(p, &xyz[3 * k]);
+    std::memcpy(&rgba[4 * k], &mesh.rgb[3 * k], 3);
+    rgba[4 * k + 3] = 255;
+  }
+  // The transform is a rotation (x and y negated), so the triangles keep their winding.
+  tinygltf::Primitive prim;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  AddVertices(model, xyz, rgba, &prim);
+  const int iv = AddView(model, mesh.triangles.data(), mesh.triangles.size() * sizeof(uint32_t),
+                         TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+  prim.indices = AddAccessor(model, iv, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
+                             mesh.triangles.size(), false);
+  AddMeshNode(model, std::move(prim), "mesh");
+  return Serialise(model, "mesh.glb");
+}
+
+std::string GlbBytes(const std::vector<View>& views, const Points& points, double cam_size) {
+  tinygltf::Model model = EmptyModel();
   const Affine t = SceneTransform(views[0].cam_to_world);
 
   if (points.size() > 0) {
@@ -204,11 +241,7 @@ std::string GlbBytes(const std::vector<View>& views, const Points& points, doubl
                               indices.size(), false);
   AddMeshNode(model, std::move(lines), "cameras");
 
-  std::ostringstream stream;
-  tinygltf::TinyGLTF writer;
-  if (!writer.WriteGltfSceneToStream(&model, stream, false, true))
-    Fail("cannot serialise scene.glb");
-  return stream.str();
+  return Serialise(model, "scene.glb");
 }
 
 }  // namespace test3r::exporter::internal

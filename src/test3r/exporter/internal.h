@@ -5,11 +5,16 @@
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "test3r/exporter/exporter.h"
+
+namespace open3d::geometry {
+class TriangleMesh;
+}
 
 namespace test3r::exporter::internal {
 
@@ -41,6 +46,25 @@ struct Points {
   size_t size() const { return view.size(); }
 };
 Points MaskedPoints(const std::vector<View>& views);
+
+// The TSDF mesh of the masked depth maps (mesh.cc), in the world frame.
+struct Mesh {
+  std::vector<float> xyz;           // 3 per vertex
+  std::vector<uint8_t> rgb;         // 3 per vertex
+  std::vector<uint32_t> triangles;  // 3 vertex indices per triangle
+  double voxel = 0;
+  std::shared_ptr<open3d::geometry::TriangleMesh> surface;  // the same, with normals (mesh.ply)
+  size_t num_vertices() const { return xyz.size() / 3; }
+  size_t num_triangles() const { return triangles.size() / 3; }
+};
+// `requested` (> 0), else twice the pixel footprint at the views' median depth; an Error when no
+// point is masked or the voxel is outside [extent / 4000, extent / 8] of the masked points.
+double ChooseMeshVoxel(const std::vector<View>& views, const Points& points, double requested);
+// An Error when the volume has no surface.
+Mesh FuseMesh(const std::vector<View>& views, double voxel);
+void WriteMeshPly(const Mesh& mesh, const std::string& path);
+// mesh.glb: the mesh as TRIANGLES with vertex colours, in scene.glb's frame.
+std::string MeshGlbBytes(const std::vector<View>& views, const Mesh& mesh);
 
 std::string GlbBytes(const std::vector<View>& views, const Points& points, double cam_size);
 

@@ -139,6 +139,20 @@ void Validate(const ViewerScene& scene, const std::string& what) {
     for (double v : cam.cam_to_world)
       if (!std::isfinite(v)) Fail("viewer: ", what, ": camera ", c, " has a non-finite pose");
   }
+  if (scene.mesh) {
+    const ViewerMesh& m = *scene.mesh;
+    const size_t vertices = m.xyz.size() / 3;
+    if (m.xyz.size() != 3 * vertices || m.rgb.size() != 3 * vertices || m.triangles.size() % 3)
+      Fail("viewer: ", what, ": the mesh has ", m.xyz.size(), " coordinates, ", m.rgb.size(),
+           " colour bytes (3 per vertex each) and ", m.triangles.size(),
+           " triangle indices (3 per triangle)");
+    for (float v : m.xyz)
+      if (!std::isfinite(v)) Fail("viewer: ", what, ": a mesh vertex has a non-finite coordinate");
+    for (size_t t = 0; t < m.triangles.size(); ++t)
+      if (m.triangles[t] >= vertices)
+        Fail("viewer: ", what, ": mesh triangle ", t / 3, " names vertex ", m.triangles[t], " of ",
+             vertices);
+  }
 }
 
 // The points of each image in one block, most confident first, so that the page draws those above
@@ -176,14 +190,20 @@ json SceneJson(const ViewerScene& scene, const std::string& name, size_t max_poi
                        {"height", c.height},
                        {"thumbnail", detail::EncodeBase64(c.thumbnail_jpeg)}});
   }
-  return {{"name", name},
-          {"pointsTotal", scene.num_points()},
-          {"imageCounts", counts},
-          {"cameras", std::move(cameras)},
-          {"run", scene.run_info.is_null() ? json::object() : scene.run_info},
-          {"xyz", Base64Of(xyz)},
-          {"rgb", Base64Of(rgb)},
-          {"conf", Base64Of(conf)}};
+  json out = {{"name", name},
+              {"pointsTotal", scene.num_points()},
+              {"imageCounts", counts},
+              {"cameras", std::move(cameras)},
+              {"run", scene.run_info.is_null() ? json::object() : scene.run_info},
+              {"xyz", Base64Of(xyz)},
+              {"rgb", Base64Of(rgb)},
+              {"conf", Base64Of(conf)},
+              {"mesh", nullptr}};
+  if (scene.mesh)
+    out["mesh"] = {{"xyz", Base64Of(scene.mesh->xyz)},
+                   {"rgb", Base64Of(scene.mesh->rgb)},
+                   {"triangles", Base64Of(scene.mesh->triangles)}};
+  return out;
 }
 
 json CloudJson(const PointCloud& cloud, size_t max_points) {

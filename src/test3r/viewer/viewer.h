@@ -27,6 +27,14 @@ struct ViewerCamera {
       thumbnail_jpeg;  // JPEG bytes of the image at any size; "" draws an untextured frustum
 };
 
+// A triangle mesh in the world frame (test3r reconstruct --mesh), drawn with its vertex colours
+// when the page's mesh toggle is on. Embedded whole (not subsampled).
+struct ViewerMesh {
+  std::vector<float> xyz;           // 3 per vertex
+  std::vector<uint8_t> rgb;         // 3 per vertex
+  std::vector<uint32_t> triangles;  // 3 vertex indices per triangle
+};
+
 // Plain data, one entry per point in each array.
 struct ViewerScene {
   std::vector<float> xyz;            // 3 per point, world frame
@@ -37,6 +45,7 @@ struct ViewerScene {
   // Shown as a table (nested objects as dotted keys): images, size, alignment loss, timings,
   // Test3R settings...
   nlohmann::json run_info = nlohmann::json::object();
+  std::optional<ViewerMesh> mesh;
 
   size_t num_points() const { return confidence.size(); }
 };
@@ -57,7 +66,8 @@ struct ViewerOptions {
 size_t PointsAbove(const ViewerScene& scene, double threshold);
 
 // The page as a string, and written atomically to `path`. Error naming the value when the scene is
-// inconsistent (array sizes, image index out of range, non-finite coordinate or confidence).
+// inconsistent (array sizes, image index out of range, non-finite coordinate or confidence, a mesh
+// triangle naming a vertex it does not have).
 std::string ViewerHtml(const ViewerScene& scene, const ViewerOptions& options = {});
 void WriteViewerHtml(const std::string& path, const ViewerScene& scene,
                      const ViewerOptions& options = {});

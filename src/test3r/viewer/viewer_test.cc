@@ -250,6 +250,28 @@ TEST(ViewerHtml, RejectsInconsistentScenes) {
   EXPECT_THROW(ViewerHtml(SmallScene(2), options), Error);
 }
 
+TEST(ViewerHtml, EmbedsTheMeshWholeAndChecksItsTriangles) {
+  ViewerScene s = SmallScene(5);
+  EXPECT_TRUE(PageData(ViewerHtml(s))["scenes"][0]["mesh"].is_null());
+  s.mesh = ViewerMesh{{0, 0, 2, 1, 0, 2, 0, 1, 2, 1, 1, 2},
+                      {9, 9, 9, 8, 8, 8, 7, 7, 7, 6, 6, 6},
+                      {0, 1, 2, 2, 1, 3}};
+  const json mesh = PageData(ViewerHtml(s))["scenes"][0]["mesh"];
+  EXPECT_EQ(DecodeArray<float>(mesh["xyz"]), s.mesh->xyz);
+  EXPECT_EQ(DecodeArray<uint8_t>(mesh["rgb"]), s.mesh->rgb);
+  EXPECT_EQ(DecodeArray<uint32_t>(mesh["triangles"]), s.mesh->triangles);
+  s.mesh->triangles[4] = 4;
+  try {
+    ViewerHtml(s);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("mesh triangle 1 names vertex 4 of 4"), std::string::npos)
+        << e.what();
+  }
+  s.mesh->triangles.pop_back();
+  EXPECT_THROW(ViewerHtml(s), Error);
+}
+
 TEST(ViewerHtml, WritesAtomically) {
   const std::string dir = testing::MakeTempDir("viewer");
   const ViewerScene scene = SmallScene(20);

@@ -200,6 +200,24 @@ int main(int argc, char** argv) {
     capped.max_points = 5000;
     test3r::viewer::WriteViewerHtml((out / "subsampled.html").string(), sample, capped);
 
+    // The sample with a mesh: view 0's pixel grid, two triangles per 2x2 cell, its colours.
+    ViewerScene meshed = sample;
+    {
+      const at::Tensor pts = synthetic.scene.pts3d[0].contiguous();
+      const at::Tensor rgb = synthetic.images[0].rgb.contiguous();
+      const int h = static_cast<int>(pts.size(0)), w = static_cast<int>(pts.size(1));
+      test3r::viewer::ViewerMesh mesh;
+      mesh.xyz.assign(pts.data_ptr<float>(), pts.data_ptr<float>() + pts.numel());
+      mesh.rgb.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+      for (int r = 0; r + 1 < h; ++r)
+        for (int c = 0; c + 1 < w; ++c) {
+          const uint32_t a = r * w + c, b = a + 1, d = a + w, e = d + 1;
+          mesh.triangles.insert(mesh.triangles.end(), {a, d, b, b, d, e});
+        }
+      meshed.mesh = std::move(mesh);
+    }
+    test3r::viewer::WriteViewerHtml((out / "mesh.html").string(), meshed, options);
+
     // Three "methods": the sample, and two copies with their points displaced differently.
     ViewerScene noisy = sample, shifted = sample;
     for (size_t i = 0; i < noisy.xyz.size(); ++i) {
@@ -234,6 +252,7 @@ int main(int argc, char** argv) {
            return n;
          }()},
         {"subsampledPoints", capped.max_points},
+        {"meshTriangles", meshed.mesh->triangles.size() / 3},
         {"comparisonPointsAbove",
          {test3r::viewer::PointsAbove(noisy, kThreshold),
           test3r::viewer::PointsAbove(shifted, kThreshold),
