@@ -2,14 +2,17 @@
 
 #include <dlfcn.h>
 #include <link.h>
+#include <sched.h>
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <mutex>
 #include <regex>
 #include <string>
+#include <thread>
 
 #include "test3r/model/weights.h"
 #include "test3r/util/cpu.h"
@@ -103,10 +106,11 @@ namespace {
 struct ThreadSetting {
   const char* getter;
   const char* setter;
+  bool like_libtorch;  // threads 0 sets it to LibTorch's count, not back to its own start
 };
 constexpr ThreadSetting kThreadSettings[] = {
-    {"omp_get_max_threads", "omp_set_num_threads"},
-    {"openblas_get_num_threads", "openblas_set_num_threads"}};
+    {"omp_get_max_threads", "omp_set_num_threads", true},
+    {"openblas_get_num_threads", "openblas_set_num_threads", false}};
 
 using SetThreads = void (*)(int);
 using GetThreads = int (*)();
@@ -129,26 +133,46 @@ std::map<SetThreads, int>& StartingCounts() {
   return counts;
 }
 
+struct LoadedSetter {
+  SetThreads set;
+  bool like_libtorch;
+};
+
 // The setters of the objects loaded now, each once (the executable's global scope finds the same
 // functions as the libraries' own handles); found again on every call, so that a library loaded
 // since (a Python import) is set too and one unloaded since is not called.
-std::vector<SetThreads> LoadedSetters() {
-  std::vector<SetThreads> setters;
+std::vector<LoadedSetter> LoadedSetters() {
+  std::vector<LoadedSetter> setters;
   for (const std::string& name : LoadedObjects()) {  // dlopen only after dl_iterate_phdr's lock
     void* handle = dlopen(name.empty() ? nullptr : name.c_str(), RTLD_LAZY | RTLD_NOLOAD);
     if (handle == nullptr) continue;  // the vDSO
     for (const ThreadSetting& s : kThreadSettings) {
       auto set = reinterpret_cast<SetThreads>(dlsym(handle, s.setter));
       auto get = reinterpret_cast<GetThreads>(dlsym(handle, s.getter));
+      const auto same = [set](const LoadedSetter& l) { return l.set == set; };
       if (set == nullptr || get == nullptr ||
-          std::find(setters.begin(), setters.end(), set) != setters.end())
+          std::find_if(setters.begin(), setters.end(), same) != setters.end())
         continue;
-      setters.push_back(set);
+      setters.push_back({set, s.like_libtorch});
       StartingCounts().emplace(set, get());
     }
     dlclose(handle);
   }
   return setters;
+}
+
+// threads 0: OMP_NUM_THREADS where it starts with a positive count (as PyTorch reads it), else one
+// thread per core this process may run on. LibTorch 1.13's own default, half the cores on x86
+// (it assumes two hardware threads per core), would halve the speed of a 2-core machine.
+int EnvironmentThreads() {
+  if (const char* env = std::getenv("OMP_NUM_THREADS")) {
+    char* end = nullptr;
+    const long n = std::strtol(env, &end, 10);
+    if (end != env && n > 0 && n <= 1024) return static_cast<int>(n);
+  }
+  cpu_set_t cpus;
+  if (sched_getaffinity(0, sizeof(cpus), &cpus) == 0) return std::max(1, CPU_COUNT(&cpus));
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 }
 
 }  // namespace
@@ -157,12 +181,11 @@ void ApplyThreads(const RuntimeOptions& o) {
   CheckRangesOf(o, [](RuntimeOptions* r) { return RuntimeOptionTable(r); });
   static std::mutex mutex;
   const std::lock_guard<std::mutex> lock(mutex);
-  // LibTorch's default, read before anything is set: OMP_NUM_THREADS (or MKL_NUM_THREADS), else
-  // one thread per physical core, as PyTorch.
-  static const int torch_default = at::get_num_threads();
-  const std::vector<SetThreads> setters = LoadedSetters();  // read before LibTorch sets OpenMP's
-  at::set_num_threads(o.threads > 0 ? o.threads : torch_default);
-  for (SetThreads set : setters) set(o.threads > 0 ? o.threads : StartingCounts().at(set));
+  const std::vector<LoadedSetter> setters = LoadedSetters();  // before LibTorch sets OpenMP's
+  const int n = o.threads > 0 ? o.threads : EnvironmentThreads();
+  at::set_num_threads(n);
+  for (const LoadedSetter& s : setters)
+    s.set(o.threads > 0 || s.like_libtorch ? n : StartingCounts().at(s.set));
   // No inter-op pool to set: nothing here forks LibTorch work (at::launch), and LibTorch allows
   // set_num_interop_threads once per process only.
 }
