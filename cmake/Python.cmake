@@ -36,6 +36,23 @@ function(test3r_python_module)
   target_compile_options(test3r_python PRIVATE ${TEST3R_WARNINGS})
   target_compile_definitions(test3r_python PRIVATE
     TEST3R_DEFAULT_MODEL_DIR="${PROJECT_SOURCE_DIR}/models/test3r_small")
+  if(SKBUILD)
+    # pip install . (pyproject.toml, scikit-build-core): the module and its stub at the top of
+    # site-packages, the bundled model in the environment's share/test3r/ (found from the
+    # module's own folder, so the installed package needs no source tree). LibTorch's libraries
+    # outside the system folders (PyPI's, scripts/setup.sh --libtorch pip) stay on the RPATH.
+    set_target_properties(test3r_python PROPERTIES INSTALL_RPATH_USE_LINK_PATH ON)
+    install(TARGETS test3r_python LIBRARY DESTINATION ${SKBUILD_PLATLIB_DIR} COMPONENT python)
+    install(FILES ${PROJECT_SOURCE_DIR}/python/test3r.pyi DESTINATION ${SKBUILD_PLATLIB_DIR}
+            COMPONENT python)
+    set(model_dir share/test3r/models/test3r_small)
+    install(FILES ${PROJECT_SOURCE_DIR}/models/test3r_small/config.json
+                  ${PROJECT_SOURCE_DIR}/models/test3r_small/model.safetensors
+            DESTINATION ${SKBUILD_DATA_DIR}/${model_dir} COMPONENT python)
+    # site-packages is lib/pythonX.Y/site-packages below the prefix that holds share/.
+    target_compile_definitions(test3r_python PRIVATE
+      TEST3R_INSTALLED_MODEL_DIR="../../../${model_dir}")
+  endif()
   if(TEST3R_BUILD_TESTS)
     # Debian's pytest; the tests compare against the CLI built next to the module.
     add_test(NAME python_module

@@ -94,6 +94,18 @@ struct PyPrompts {
   int num_triplets = 0;
 };
 
+// The bundled model: the copy pip installed beside the package (share/test3r/ of its
+// environment), else the source tree's.
+std::string DefaultModelDir() {
+#ifdef TEST3R_INSTALLED_MODEL_DIR
+  const Path module = py::module_::import("test3r").attr("__file__").cast<std::string>();
+  const Path installed = (module.parent_path() / TEST3R_INSTALLED_MODEL_DIR).lexically_normal();
+  std::error_code ec;
+  if (std::filesystem::exists(installed / "model.safetensors", ec)) return installed.string();
+#endif
+  return TEST3R_DEFAULT_MODEL_DIR;
+}
+
 // The library's MakeModel (as the CLI's): threads, device and dtype checked, then loaded or built
 // (the bundled model when neither is given), then placed.
 Model MakeModel(const std::optional<Path>& weights, const std::optional<Path>& random_init,
@@ -108,7 +120,7 @@ Model MakeModel(const std::optional<Path>& weights, const std::optional<Path>& r
   if (random_init)
     source.random_init = random_init->string(), source.seed = seed;
   else
-    source.weights = weights ? weights->string() : TEST3R_DEFAULT_MODEL_DIR;
+    source.weights = weights ? weights->string() : DefaultModelDir();
   py::gil_scoped_release nogil;
   m.net = model::MakeModel(source, m.runtime);
   return m;

@@ -502,3 +502,21 @@ out = m.infer({str(samples[0])!r}, {str(samples[1])!r}, size=224)
 print(hashlib.sha256(b"".join(out[k].tobytes() for k in sorted(out))).hexdigest())
 """
     assert _threads_in_a_process(1, script) == _threads_in_a_process(2, script)
+
+
+@pytest.mark.skipif("TEST3R_INSTALLED_PREFIX" not in os.environ,
+                    reason="run against the build tree, not a pip-installed package")
+def test_the_installed_package_carries_its_stub_and_model():
+    """scripts/test.sh sets TEST3R_INSTALLED_PREFIX to the virtual environment it installed the
+    package into: the module imported is that one, the stub is beside it, and Model() loads the
+    model installed with it."""
+    prefix = pathlib.Path(os.environ["TEST3R_INSTALLED_PREFIX"]).resolve()
+    module = pathlib.Path(test3r.__file__).resolve()
+    assert prefix in module.parents, module
+    stub = (ROOT / "python" / "test3r.pyi").read_text()
+    assert (module.parent / "test3r.pyi").read_text() == stub
+    installed = prefix / "share" / "test3r" / "models" / "test3r_small"
+    weights = (BUNDLED / "model.safetensors").read_bytes()
+    assert (installed / "model.safetensors").read_bytes() == weights
+    assert test3r.Model(dtype="fp32", threads=1).config == test3r.Model(
+        weights=installed, dtype="fp32", threads=1).config
