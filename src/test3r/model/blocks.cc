@@ -26,13 +26,24 @@ at::Tensor Matmul(const at::Tensor& a, const at::Tensor& b) {
 
 namespace {
 
+// x @ w^T + b over the rows of x flattened to 2-D, as one addmm: the bias is added inside the
+// GEMM (what upstream's nn.Linear gets on its contiguous 3-D inputs) rather than by matmul then a
+// second pass over the output, which is what at::linear does for other shapes.
+at::Tensor Linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& b) {
+  const at::Tensor rows = x.reshape({-1, x.size(-1)});
+  const at::Tensor out = b.defined() ? at::addmm(b, rows, w.t()) : at::mm(rows, w.t());
+  std::vector<int64_t> sizes = x.sizes().vec();
+  sizes.back() = w.size(0);
+  return out.view(sizes);
+}
+
 // A matrix product in the layer's weight dtype (bf16 under mixed precision, where the caller's
 // residual stream stays float32, as in PyTorch's autocast).
 at::Tensor Project(torch::nn::Linear& layer, const at::Tensor& x) {
   const at::Tensor& w = layer->weight;
-  if (!Bf16ProductsInFloat(w)) return layer(x.to(w.scalar_type()));
+  if (!Bf16ProductsInFloat(w)) return Linear(x.to(w.scalar_type()), w, layer->bias);
   const at::Tensor b = layer->bias.defined() ? layer->bias.to(at::kFloat) : at::Tensor();
-  return F::linear(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b).to(w.scalar_type());
+  return Linear(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b).to(w.scalar_type());
 }
 
 }  // namespace

@@ -230,6 +230,9 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
   r.cpu = HostCpu();
   r.matmul_gflops_fp32 = MeasureMatmulGflops(device, at::kFloat);
   r.matmul_gflops_bf16 = MeasureMatmulGflops(device, at::kBFloat16);
+  // As reconstruct's inference does: without it glibc maps and unmaps every block above its
+  // dynamic threshold, and the page faults of each fresh block were timed with the ops.
+  TuneMallocForTensorLoops();
   ResetPeakResidentMemory();
   r.pair = TimePair(net, options.height, options.width, options.iters);
   r.pair_peak_rss_mb = PeakResidentMemoryMb();
