@@ -142,6 +142,17 @@ def test_reconstruct_equals_cli(bundled_model, synth_views, tmp_path):
         np.testing.assert_array_equal(np.load(tmp_path / "py" / "depth" / f"{i:03d}.npy"),
                                       np.load(tmp_path / "cli" / "depth" / f"{i:03d}.npy"))
 
+    # The mesh export: the CLI's --mesh files; a bad voxel is refused before anything is written.
+    files = scene.export(tmp_path / "mesh", viewer=False, mesh=True)
+    assert "mesh.ply" in files and "mesh.glb" in files
+    assert (tmp_path / "mesh" / "mesh.ply").stat().st_size > 0
+    for voxel in (-1.0, float("nan")):
+        with pytest.raises(test3r.Error, match="mesh_voxel"):
+            scene.export(tmp_path / "bad", mesh=True, mesh_voxel=voxel)
+    with pytest.raises(test3r.Error, match="--mesh-voxel 1e\\+09 is too large"):
+        scene.export(tmp_path / "bad", mesh=True, mesh_voxel=1e9)
+    assert not (tmp_path / "bad").exists()
+
 
 def test_tune_and_reconstruct_with_test3r_on_the_demo_scene_match_cli(bundled_model, demo_views,
                                                                       tmp_path):
