@@ -95,7 +95,7 @@ if(NOT TEST3R_CORE_ONLY)
   test3r_module(eval     DEPS test3r_recon Open3D::Open3D TEST_DEPS test3r_synth)
   test3r_module(train    DEPS test3r_eval TEST_DEPS test3r_synth)
   test3r_module(demo     DEPS test3r_eval test3r_exporter test3r_synth)
-  test3r_module(perf     DEPS test3r_recon)
+  test3r_module(perf     DEPS test3r_recon test3r_synth)
 endif()
 
 # ---- the CLI: tools/ parses flags and calls the libraries ----

@@ -19,7 +19,7 @@ at::Tensor RotY(double angle) {
 }  // namespace
 
 SyntheticScene MakeSyntheticScene(int n, const std::vector<align::Edge>& edges, int height,
-                                  int width, uint64_t seed, double noise) {
+                                  int width, uint64_t seed, double noise, PairStorage storage) {
   if (n < 2 || height < 2 || width < 2)
     Fail("synthetic scene: bad size ", n, " x ", height, "x", width);
   torch::NoGradGuard no_grad;
@@ -73,11 +73,14 @@ SyntheticScene MakeSyntheticScene(int n, const std::vector<align::Edge>& edges, 
     auto conf = [&] {
       return (1 + torch::randn({height, width}, gen, f64).exp()).to(torch::kFloat32);
     };
+    const bool compact = storage == PairStorage::kCompact;
+    auto points = [&](const at::Tensor& p) { return compact ? CompactPoints(p) : p; };
+    auto confidence = [&](const at::Tensor& c) { return compact ? CompactConfidence(c) : c; };
     scene.predictions.edges.emplace_back(i, j);
-    scene.predictions.pts3d_i.push_back(noisy(in_cam_i(world[i])));
-    scene.predictions.conf_i.push_back(conf());
-    scene.predictions.pts3d_j.push_back(noisy(in_cam_i(world[j])));
-    scene.predictions.conf_j.push_back(conf());
+    scene.predictions.pts3d_i.push_back(points(noisy(in_cam_i(world[i]))));
+    scene.predictions.conf_i.push_back(confidence(conf()));
+    scene.predictions.pts3d_j.push_back(points(noisy(in_cam_i(world[j]))));
+    scene.predictions.conf_j.push_back(confidence(conf()));
   }
   return scene;
 }
