@@ -231,9 +231,11 @@ class SceneView {
 
   setThreshold(threshold) {
     this.drawn = 0;
+    this.above = 0;  // drawn or not: the images' point toggles may hide some
     this.data.ranges.forEach(({offset, count}, i) => {
       const n = countAbove(this.data.conf, offset, count, threshold);
       this.points[i].geometry.setDrawRange(0, n);
+      this.above += n;
       if (this.points[i].visible) this.drawn += n;
     });
     return this.drawn;
@@ -446,9 +448,11 @@ class App {
     $('threshold-shown').textContent = shown;
     const embedded = this.views.reduce((n, v) => n + v.data.conf.length, 0);
     const status = $('status');
+    const above = this.views.reduce((n, v) => n + v.above, 0);
     if (total === 0) {
       status.textContent = embedded === 0 ? 'This reconstruction has no points.' :
-        `No point has confidence above ${shown} (of ${embedded} points): lower the threshold.`;
+        above > 0 ? `No point drawn: the ${above} points above ${shown} belong to images whose points are hidden.` :
+          `No point has confidence above ${shown} (of ${embedded} points): lower the threshold.`;
       status.classList.add('empty');
     } else {
       status.textContent = `${total} points drawn with confidence above ${shown} (of ${embedded}).`;

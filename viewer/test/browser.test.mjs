@@ -274,6 +274,8 @@ test('a page with a mesh draws it only when the mesh toggle is on', async () => 
     return n;
   };
   const hidden = await painted();
+  // Every image's points hidden: the status says so rather than blaming the threshold.
+  assert.match(await page.locator('#status').textContent(), /belong to images whose points are hidden/);
   await page.locator('#show-mesh').setChecked(true);
   const shown = await painted();
   assert.ok(shown > hidden + 1000, `mesh on: ${shown} painted samples, off: ${hidden}`);
