@@ -136,6 +136,20 @@ Points MaskedPoints(const std::vector<View>& views) {
   return p;
 }
 
+double BoundingBoxDiagonal(const std::vector<float>& xyz) {
+  if (xyz.size() < 3) return 0;
+  float lo[3], hi[3];
+  for (int r = 0; r < 3; ++r) lo[r] = hi[r] = xyz[r];
+  for (size_t k = 0; k + 2 < xyz.size(); k += 3)
+    for (int r = 0; r < 3; ++r) {
+      lo[r] = std::min(lo[r], xyz[k + r]);
+      hi[r] = std::max(hi[r], xyz[k + r]);
+    }
+  double d2 = 0;
+  for (int r = 0; r < 3; ++r) d2 += double(hi[r] - lo[r]) * (hi[r] - lo[r]);
+  return std::sqrt(d2);
+}
+
 }  // namespace internal
 
 namespace {

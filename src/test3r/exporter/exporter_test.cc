@@ -74,6 +74,16 @@ std::vector<std::string> DataLines(const std::string& text) {
   return lines;
 }
 
+void LoadGlb(const std::string& path, tinygltf::Model* model) {
+  const std::string bytes = ReadFile(path);
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  ASSERT_TRUE(loader.LoadBinaryFromMemory(model, &err, &warn,
+                                          reinterpret_cast<const unsigned char*>(bytes.data()),
+                                          static_cast<unsigned>(bytes.size())))
+      << path << ": " << err;
+}
+
 class Export : public ::testing::Test {
  protected:
   static constexpr int kN = 3, kH = 48, kW = 64;
@@ -191,14 +201,8 @@ TEST_F(Export, PlyHasTheMaskedPoints) {
 
 TEST_F(Export, GlbHasPointsAndFrustaInTheDemoFrame) {
   ExportScene(scene_, images_, Out());
-  const std::string bytes = ReadFile(Out() + "/scene.glb");
   tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
-                                          reinterpret_cast<const unsigned char*>(bytes.data()),
-                                          static_cast<unsigned>(bytes.size())))
-      << err;
+  ASSERT_NO_FATAL_FAILURE(LoadGlb(Out() + "/scene.glb", &model));
   ASSERT_EQ(model.meshes.size(), 2u);
   const auto& points = model.meshes[0].primitives[0];
   EXPECT_EQ(points.mode, TINYGLTF_MODE_POINTS);
@@ -478,14 +482,8 @@ TEST_F(Export, MeshLiesOnTheSurfaceOfTheDepthMaps) {
   EXPECT_LT(error[error.size() / 2], 0.1 * s.mesh_voxel);
   EXPECT_LT(error.back(), 0.5 * s.mesh_voxel);
 
-  const std::string bytes = ReadFile(Out() + "/mesh.glb");
   tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromMemory(&model, &err, &warn,
-                                          reinterpret_cast<const unsigned char*>(bytes.data()),
-                                          static_cast<unsigned>(bytes.size())))
-      << err;
+  ASSERT_NO_FATAL_FAILURE(LoadGlb(Out() + "/mesh.glb", &model));
   ASSERT_EQ(model.meshes.size(), 1u);
   const auto& prim = model.meshes[0].primitives[0];
   EXPECT_EQ(prim.mode, TINYGLTF_MODE_TRIANGLES);

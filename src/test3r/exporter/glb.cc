@@ -64,19 +64,8 @@ double AutoCamSize(const std::vector<View>& views, const Points& points) {
     return 0.15 * nearest[nearest.size() / 2];
   }
   // ...or (cameras all at one place) 5% of the points' bounding-box diagonal.
-  if (points.size() > 0) {
-    float lo[3], hi[3];
-    for (int r = 0; r < 3; ++r) lo[r] = hi[r] = points.xyz[r];
-    for (size_t k = 0; k < points.size(); ++k)
-      for (int r = 0; r < 3; ++r) {
-        lo[r] = std::min(lo[r], points.xyz[3 * k + r]);
-        hi[r] = std::max(hi[r], points.xyz[3 * k + r]);
-      }
-    double d2 = 0;
-    for (int r = 0; r < 3; ++r) d2 += (hi[r] - lo[r]) * (hi[r] - lo[r]);
-    if (d2 > 0) return 0.05 * std::sqrt(d2);
-  }
-  return 0.05;
+  const double diagonal = BoundingBoxDiagonal(points.xyz);
+  return diagonal > 0 ? 0.05 * diagonal : 0.05;
 }
 
 // Appends raw bytes to the buffer at a 4-byte boundary and returns the new buffer view index.
@@ -141,6 +130,20 @@ void AddMeshNode(tinygltf::Model& model, tinygltf::Primitive prim, const std::st
   model.scenes[0].nodes.push_back(static_cast<int>(model.nodes.size()) - 1);
 }
 
+// Vertices (3 floats, 3 colour bytes each) moved into the glTF frame, with opaque RGBA colours.
+void SceneVertices(const Affine& t, const std::vector<float>& xyz, const std::vector<uint8_t>& rgb,
+                   std::vector<float>* out_xyz, std::vector<uint8_t>* out_rgba) {
+  const size_t n = xyz.size() / 3;
+  out_xyz->resize(3 * n);
+  out_rgba->resize(4 * n);
+  for (size_t k = 0; k < n; ++k) {
+    const double p[3] = {xyz[3 * k], xyz[3 * k + 1], xyz[3 * k + 2]};
+    t.Apply(p, &(*out_xyz)[3 * k]);
+    std::memcpy(&(*out_rgba)[4 * k], &rgb[3 * k], 3);
+    (*out_rgba)[4 * k + 3] = 255;
+  }
+}
+
 tinygltf::Model EmptyModel() {
   tinygltf::Model model;
   model.asset.version = "2.0";
@@ -163,15 +166,9 @@ std::string Serialise(tinygltf::Model& model, const char* name) {
 std::string MeshGlbBytes(const std::vector<View>& views, const Mesh& mesh) {
   tinygltf::Model model = EmptyModel();
   const Affine t = SceneTransform(views[0].cam_to_world);
-  const size_t n = mesh.num_vertices();
-  std::vector<float> xyz(3 * n);
-  std::vector<uint8_t> rgba(4 * n);
-  for (size_t k = 0; k < n; ++k) {
-    const double p[3] = {mesh.xyz[3 * k], mesh.xyz[3 * k + 1], mesh.xyz[3 * k + 2]};
-    t.Apply(p, &xyz[3 * k]);
-    std::memcpy(&rgba[4 * k], &mesh.rgb[3 * k], 3);
-    rgba[4 * k + 3] = 255;
-  }
+  std::vector<float> xyz;
+  std::vector<uint8_t> rgba;
+  SceneVertices(t, mesh.xyz, mesh.rgb, &xyz, &rgba);
   // The transform is a rotation (x and y negated), so the triangles keep their winding.
   tinygltf::Primitive prim;
   prim.mode = TINYGLTF_MODE_TRIANGLES;
@@ -189,14 +186,9 @@ std::string GlbBytes(const std::vector<View>& views, const Points& points, doubl
   const Affine t = SceneTransform(views[0].cam_to_world);
 
   if (points.size() > 0) {
-    std::vector<float> xyz(points.size() * 3);
-    std::vector<uint8_t> rgba(points.size() * 4);
-    for (size_t k = 0; k < points.size(); ++k) {
-      const double p[3] = {points.xyz[3 * k], points.xyz[3 * k + 1], points.xyz[3 * k + 2]};
-      t.Apply(p, &xyz[3 * k]);
-      std::memcpy(&rgba[4 * k], &points.rgb[3 * k], 3);
-      rgba[4 * k + 3] = 255;
-    }
+    std::vector<float> xyz;
+    std::vector<uint8_t> rgba;
+    SceneVertices(t, points.xyz, points.rgb, &xyz, &rgba);
     tinygltf::Primitive prim;
     prim.mode = TINYGLTF_MODE_POINTS;
     AddVertices(model, xyz, rgba, &prim);

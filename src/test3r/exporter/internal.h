@@ -46,6 +46,8 @@ struct Points {
   size_t size() const { return view.size(); }
 };
 Points MaskedPoints(const std::vector<View>& views);
+// The diagonal of the bounding box of xyz (3 per point); 0 without points.
+double BoundingBoxDiagonal(const std::vector<float>& xyz);
 
 // The TSDF mesh of the masked depth maps (mesh.cc), in the world frame.
 struct Mesh {

@@ -38,21 +38,6 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// The bounding-box diagonal of the masked points (0 without any).
-double Extent(const Points& points) {
-  if (points.size() == 0) return 0;
-  float lo[3], hi[3];
-  for (int r = 0; r < 3; ++r) lo[r] = hi[r] = points.xyz[r];
-  for (size_t k = 0; k < points.size(); ++k)
-    for (int r = 0; r < 3; ++r) {
-      lo[r] = std::min(lo[r], points.xyz[3 * k + r]);
-      hi[r] = std::max(hi[r], points.xyz[3 * k + r]);
-    }
-  double d2 = 0;
-  for (int r = 0; r < 3; ++r) d2 += double(hi[r] - lo[r]) * (hi[r] - lo[r]);
-  return std::sqrt(d2);
-}
-
 // depth / focal over the masked pixels with a positive finite depth, median per view, median of
 // the views; 0 when no view has one.
 double MedianPixelFootprint(const std::vector<View>& views) {
@@ -91,7 +76,7 @@ double ChooseMeshVoxel(const std::vector<View>& views, const Points& points, dou
     Fail(
         "--mesh: no point is above the confidence threshold, so there is no surface to fuse "
         "(lower --min-conf-thr)");
-  const double extent = Extent(points);
+  const double extent = BoundingBoxDiagonal(points.xyz);
   const double voxel = requested > 0 ? requested : kAutoVoxelPixels * MedianPixelFootprint(views);
   if (!(extent > 0) || !(voxel > 0))
     Fail("--mesh: the scene's confident points span no volume (extent ", extent, ")");
