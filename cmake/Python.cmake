@@ -30,6 +30,7 @@ endif()
 function(test3r_python_module)
   file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/python/*.cc)
   pybind11_add_module(test3r_python MODULE NO_EXTRAS ${sources})
+  test3r_pch_for_torch_sources(${sources})
   set_target_properties(test3r_python PROPERTIES OUTPUT_NAME test3r
                         LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
   target_link_libraries(test3r_python PRIVATE test3r_exporter test3r_eval test3r_recon)

@@ -1,3 +1,18 @@
+# test3r_pch_for_torch_sources(SOURCES...)
+# The precompiled <torch/torch.h> is a 570 MB file that GCC loads whole: about 11 s per translation
+# unit on the 2-core machines, more than a light source takes to compile (a CLI command parses in
+# 8-12 s without it, 20-25 s with it). Only the sources that include <torch/torch.h> themselves
+# (where it saves about 12 s) get it.
+function(test3r_pch_for_torch_sources)
+  foreach(src ${ARGN})
+    file(STRINGS ${src} includes_torch REGEX "^#include <torch/torch\\.h>")
+    if(NOT includes_torch)
+      set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR}
+                                  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+    endif()
+  endforeach()
+endfunction()
+
 # test3r_module(NAME DEPS ... [TEST_DEPS ...] [PCH])
 # One folder per concern: src/test3r/NAME/*.cc becomes library test3r_NAME, except
 #   *_test.cc     the GoogleTest binary test3r_NAME_tests, registered with CTest, linking the
@@ -23,6 +38,7 @@ function(test3r_module name)
   if(NOT lib_sources)
     message(FATAL_ERROR "test3r: module ${name} has no sources")
   endif()
+  test3r_pch_for_torch_sources(${all_sources})
   add_library(test3r_${name} STATIC ${lib_sources})
   target_include_directories(test3r_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(test3r_${name} PUBLIC ${ARG_DEPS})
