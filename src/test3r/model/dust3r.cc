@@ -144,7 +144,7 @@ Decoded Dust3rImpl::decode(const Encoded& e1, const Encoded& e2) {
 HeadOutput Dust3rImpl::head(int which, const LayerTokens& tokens, int64_t H, int64_t W) {
   std::shared_ptr<HeadImpl> h = which == 1 ? downstream_head1 : downstream_head2;
   auto run_head = [h, H, W](const std::vector<at::Tensor>& in) {
-    // Heads run in float32, as upstream disables autocast around them.
+    // Float32 tokens; under bf16 each layer rounds its own input (heads.h, LayerForward).
     LayerTokens f32;
     f32.reserve(in.size());
     for (const auto& t : in) f32.push_back(t.to(torch::kFloat32));
@@ -180,13 +180,24 @@ void Dust3rImpl::set_checkpointing(bool on) {
   checkpointing_ = on;
 }
 
-void Dust3rImpl::set_matmul_dtype(at::ScalarType dtype) {
-  // The two embeddings stay float32 with the LayerNorms and heads: they are 0.3 % of the products
-  // of the 512-dpt model, and in bf16 they would round the input image and the encoder's output.
+void Dust3rImpl::set_matmul_dtype(at::ScalarType dtype, bool heads) {
+  // The two embeddings stay float32 with the LayerNorms: they are 0.3 % of the products of the
+  // 512-dpt model, and in bf16 they would round the input image and the encoder's output.
   for (const nn::Module* part : std::initializer_list<const nn::Module*>{
            enc_blocks.get(), dec_blocks.get(), dec_blocks2.get()}) {
     for (const auto& m : part->modules(true)) {
       if (auto* linear = m->as<nn::Linear>()) linear->to(dtype);
+    }
+  }
+  // The heads' layers, a fifth of the 512-dpt pair, only when asked and only in bf16: their
+  // bf16 operands add up to 0.5 % to the random 512-dpt network's median pointmap error
+  // (docs/performance.md), and fp16 would risk the range of their full-resolution activations
+  // (upstream runs them in float32).
+  const at::ScalarType head_dtype = heads && dtype == at::kBFloat16 ? dtype : at::kFloat;
+  for (const auto& head : {downstream_head1, downstream_head2}) {
+    for (const auto& m : head->modules(true)) {
+      if (m->as<nn::Linear>() || m->as<nn::Conv2d>() || m->as<nn::ConvTranspose2d>())
+        m->to(head_dtype);
     }
   }
 }

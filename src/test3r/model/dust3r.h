@@ -80,9 +80,11 @@ class Dust3rImpl : public torch::nn::Module {
   // only, so the network's weights must be frozen (an Error otherwise).
   void set_checkpointing(bool on);
   bool checkpointing() const { return checkpointing_; }
-  // Mixed precision: the linear layers of the encoder and decoder blocks in `dtype`, e.g. bf16;
-  // the residual stream, LayerNorm, softmax, embeddings and heads stay float32.
-  void set_matmul_dtype(at::ScalarType dtype);
+  // Mixed precision: the linear layers of the encoder and decoder blocks in `dtype`, e.g. bf16,
+  // and with `heads` (bf16 only) every convolution, transposed convolution and linear of the
+  // heads too (heads.h, LayerForward); the residual streams (also the heads' sums and
+  // upsampling), LayerNorm, softmax, the embeddings and the post-processing stay float32.
+  void set_matmul_dtype(at::ScalarType dtype, bool heads = false);
   // Token grid positions (y, x) for an h x w token grid, [B, h*w, 2] int64.
   static at::Tensor GridPositions(int64_t batch, int64_t h, int64_t w, const at::Device& device);
 

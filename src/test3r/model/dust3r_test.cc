@@ -177,33 +177,69 @@ TEST(ModelLoading, MastrLayoutRandomModelRoundTrips) {
   EXPECT_TRUE(torch::equal(x.view2.conf, y.view2.conf));
 }
 
-// Which weights set_matmul_dtype converts: the blocks' linear layers only; a backward through
-// the bf16 blocks reaches float32 inputs.
-TEST(MixedPrecision, OnlyTheBlocksLinearLayersTurnBf16) {
-  Dust3r model = RandomModel(TinyTestConfig(2, 2), 2);
-  model->set_matmul_dtype(torch::kBFloat16);
-  int bf16 = 0;
+// Which weights set_matmul_dtype converts: the blocks' linear layers, with `heads` (bf16 only)
+// every layer of the heads too; the embeddings, LayerNorms and the mask token stay float32 (what
+// Bf16PairFlopShares counts), and the names do not change. A backward through the bf16 blocks
+// and heads reaches float32 inputs.
+class MixedPrecisionHeads : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(MixedPrecisionHeads, BlocksAndHeadsTurnBf16EmbeddingsAndNormsStayFloat32) {
+  Dust3r model = RandomModel(TinyTestConfig(2, 2, GetParam()), 2);
+  std::vector<std::string> names_before;
+  for (const auto& p : model->named_parameters(true)) names_before.push_back(p.key());
+  auto expected_dtype = [](const std::string& name, at::ScalarType dtype, bool heads) {
+    const bool block = name.rfind("enc_blocks.", 0) == 0 || name.rfind("dec_blocks", 0) == 0;
+    const bool head = name.rfind("downstream_head", 0) == 0;
+    const bool norm = name.find("norm") != std::string::npos;
+    if (block && !norm) return dtype;
+    if (head && heads && dtype == torch::kBFloat16) return dtype;
+    return torch::kFloat32;
+  };
+  // Plain bf16 and fp16 (CUDA; only the dtypes are checked here) keep the heads float32.
+  for (const auto& [dtype, heads] : std::vector<std::pair<at::ScalarType, bool>>{
+           {torch::kBFloat16, false}, {torch::kFloat16, true}}) {
+    model->set_matmul_dtype(dtype, heads);
+    for (const auto& p : model->named_parameters(true))
+      EXPECT_EQ(p.value().scalar_type(), expected_dtype(p.key(), dtype, heads)) << p.key();
+  }
+  model->set_matmul_dtype(torch::kBFloat16, true);
+  int bf16 = 0, head_bf16 = 0;
+  std::vector<std::string> names_after;
   for (const auto& p : model->named_parameters(true)) {
     const std::string& name = p.key();
-    const bool block = name.rfind("enc_blocks.", 0) == 0 || name.rfind("dec_blocks", 0) == 0;
-    const bool linear = name.find("norm") == std::string::npos;
-    const auto expected = block && linear ? torch::kBFloat16 : torch::kFloat32;
-    EXPECT_EQ(p.value().scalar_type(), expected) << name;
-    bf16 += expected == torch::kBFloat16;
+    names_after.push_back(name);
+    EXPECT_EQ(p.value().scalar_type(), expected_dtype(name, torch::kBFloat16, true)) << name;
+    if (p.value().scalar_type() == torch::kBFloat16) {
+      ++bf16;
+      head_bf16 += name.rfind("downstream_head", 0) == 0;
+    } else if (p.value().dim() >= 2) {  // a float32 product: the embeddings only
+      EXPECT_TRUE(name == "patch_embed.proj.weight" || name == "decoder_embed.weight" ||
+                  name == "mask_token")
+          << name;
+    }
   }
+  EXPECT_EQ(names_after, names_before);
   // Weight and bias of qkv, proj, fc1, fc2 per encoder block, and of projq, projk, projv and
-  // the cross proj too per decoder block.
-  EXPECT_EQ(bf16, 2 * 8 + 2 * 2 * 16);
+  // the cross proj too per decoder block; every weight and bias of both heads.
+  EXPECT_EQ(bf16 - head_bf16, 2 * 8 + 2 * 2 * 16);
+  int head_params = 0;
+  for (const auto& p : model->named_parameters(true))
+    head_params += p.key().rfind("downstream_head", 0) == 0;
+  EXPECT_EQ(head_bf16, head_params);
   const at::Tensor img = torch::rand({1, 3, 32, 48}, torch::requires_grad());
   PairOutput out = model->forward(img, img.flip(-1));
   EXPECT_EQ(out.view1.pts3d.scalar_type(), torch::kFloat32);
-  out.view1.pts3d.abs().sum().backward();
+  EXPECT_EQ(out.view2.conf.scalar_type(), torch::kFloat32);
+  EXPECT_EQ(out.view1.raw.scalar_type(), torch::kFloat32);
+  (out.view1.pts3d.abs().sum() + out.view2.pts3d.abs().sum()).backward();
   ASSERT_TRUE(img.grad().defined());
   EXPECT_EQ(img.grad().scalar_type(), torch::kFloat32);
   EXPECT_TRUE(torch::isfinite(img.grad()).all().item<bool>());
   model->set_matmul_dtype(torch::kFloat32);
   for (const auto& p : model->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat32);
 }
+
+INSTANTIATE_TEST_SUITE_P(HeadTypes, MixedPrecisionHeads, ::testing::Values("linear", "dpt"));
 
 // Per-pixel |X - X_ref| / |X_ref| of [B, H, W, 3] pointmaps, flattened.
 at::Tensor RelativeErrors(const at::Tensor& x, const at::Tensor& ref) {
@@ -218,16 +254,17 @@ std::pair<double, double> Quantiles(const at::Tensor& values) {
   return {sorted[n / 2].item<double>(), sorted[n * 99 / 100].item<double>()};
 }
 
-// Issue 12's bound on bf16 against fp32 pointmaps (median 1 %, p99 5 %) over the fixture's six
-// pointmaps. Rounding the weights to bf16 with float32 arithmetic is the floor of any bf16 path
-// (on case_b's first view its p99 alone is above 5 %); the mixed-precision arithmetic must add
-// little to it.
-TEST(MixedPrecision, Bf16PointmapsOfModelSmallStayNearTheWeightRoundingFloor) {
-  TEST3R_REQUIRE_FIXTURES();
+struct Bf16Errors {
+  double median, p99, floor_median, floor_p99;
+};
+
+// bf16 against fp32 pointmaps of the model_small fixture over its six pointmaps, and the floor
+// of any bf16 path: the same weights rounded to bf16, all arithmetic in float32.
+Bf16Errors Bf16ErrorsOfModelSmall(bool heads) {
   const std::string dir = testing::FixturesDir() + "/model_small";
   Dust3r fp32 = LoadModel(dir), bf16 = LoadModel(dir), rounded = LoadModel(dir);
-  bf16->set_matmul_dtype(torch::kBFloat16);
-  rounded->set_matmul_dtype(torch::kBFloat16);
+  bf16->set_matmul_dtype(torch::kBFloat16, heads);
+  rounded->set_matmul_dtype(torch::kBFloat16, heads);
   rounded->set_matmul_dtype(torch::kFloat32);
   const io::TensorFile pairs = io::LoadSafetensors(dir + "/pairs.safetensors");
   torch::NoGradGuard no_grad;
@@ -249,13 +286,34 @@ TEST(MixedPrecision, Bf16PointmapsOfModelSmallStayNearTheWeightRoundingFloor) {
   }
   const auto [median, p99] = Quantiles(torch::cat(mixed_errors));
   const auto [floor_median, floor_p99] = Quantiles(torch::cat(floor_errors));
-  std::cout << "[bf16] all: median " << 100 * median << " %, p99 " << 100 * p99
-            << " % (weights rounded only: " << 100 * floor_median << " %, " << 100 * floor_p99
-            << " %)\n";
-  EXPECT_LE(median, 0.01);
-  EXPECT_LE(p99, 0.05);
-  EXPECT_LE(median, 1.5 * floor_median);
-  EXPECT_LE(p99, 1.5 * floor_p99);
+  std::cout << "[bf16] all" << (heads ? ", heads in bf16" : "") << ": median " << 100 * median
+            << " %, p99 " << 100 * p99 << " % (weights rounded only: " << 100 * floor_median
+            << " %, " << 100 * floor_p99 << " %)\n";
+  return {median, p99, floor_median, floor_p99};
+}
+
+// Issue 12's bound on bf16 against fp32 pointmaps (median 1 %, p99 5 %). The weight-rounding
+// floor (on case_b's first view its p99 alone is above 5 %) leaves little room; the
+// mixed-precision arithmetic must add little to it.
+TEST(MixedPrecision, Bf16PointmapsOfModelSmallStayNearTheWeightRoundingFloor) {
+  TEST3R_REQUIRE_FIXTURES();
+  const Bf16Errors e = Bf16ErrorsOfModelSmall(false);
+  EXPECT_LE(e.median, 0.01);
+  EXPECT_LE(e.p99, 0.05);
+  EXPECT_LE(e.median, 1.5 * e.floor_median);
+  EXPECT_LE(e.p99, 1.5 * e.floor_p99);
+}
+
+// bf16-all: the DPT heads in bf16 too. Their rounded weights alone raise this sensitive
+// network's floor to a median of 0.81 % (blocks only: 0.62 %), and the pooled median (1.14 %)
+// is above issue 12's 1 %: the reason bf16-all is not the default (docs/performance.md). The
+// p99 bound holds, and the arithmetic stays within twice the floor.
+TEST(MixedPrecision, Bf16HeadsOfModelSmallStayWithinTwiceTheirWeightRoundingFloor) {
+  TEST3R_REQUIRE_FIXTURES();
+  const Bf16Errors e = Bf16ErrorsOfModelSmall(true);
+  EXPECT_LE(e.p99, 0.05);
+  EXPECT_LE(e.median, 2 * e.floor_median);
+  EXPECT_LE(e.p99, 2 * e.floor_p99);
 }
 
 }  // namespace

@@ -7,6 +7,59 @@ namespace test3r::model {
 namespace F = torch::nn::functional;
 namespace nn = torch::nn;
 
+// Without AVX-512 the float32 kernel runs on the bf16 values, since LibTorch 1.13's bf16
+// convolution there sums in bf16 (several % off); the bias is added before the one rounding.
+at::Tensor LayerForward(nn::Conv2dImpl& conv, const at::Tensor& x) {
+  const at::Tensor& w = conv.weight;
+  if (!Bf16ProductsInFloat(w)) return conv.forward(x.to(w.scalar_type()));
+  const auto& o = conv.options;
+  const at::Tensor b = conv.bias.defined() ? conv.bias.to(at::kFloat) : at::Tensor();
+  return F::conv2d(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat),
+                   F::Conv2dFuncOptions()
+                       .bias(b)
+                       .stride(o.stride())
+                       .padding(o.padding())
+                       .dilation(o.dilation())
+                       .groups(o.groups()))
+      .to(w.scalar_type());
+}
+
+at::Tensor LayerForward(nn::ConvTranspose2dImpl& conv, const at::Tensor& x) {
+  const at::Tensor& w = conv.weight;
+  if (!Bf16ProductsInFloat(w)) return conv.forward(x.to(w.scalar_type()));
+  const auto& o = conv.options;
+  const at::Tensor b = conv.bias.defined() ? conv.bias.to(at::kFloat) : at::Tensor();
+  return at::conv_transpose2d(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b, o.stride(),
+                              c10::get<torch::ExpandingArray<2>>(o.padding()), o.output_padding(),
+                              o.groups(), o.dilation())
+      .to(w.scalar_type());
+}
+
+at::Tensor LayerForward(nn::LinearImpl& linear, const at::Tensor& x) {
+  const at::Tensor& w = linear.weight;
+  if (!Bf16ProductsInFloat(w)) return linear.forward(x.to(w.scalar_type()));
+  const at::Tensor b = linear.bias.defined() ? linear.bias.to(at::kFloat) : at::Tensor();
+  return F::linear(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b).to(w.scalar_type());
+}
+
+namespace {
+
+// A Sequential of the heads' layers, each convolution through LayerForward.
+at::Tensor RunLayers(nn::SequentialImpl& layers, at::Tensor x) {
+  for (auto& layer : layers) {
+    if (auto* conv = layer.ptr()->as<nn::Conv2d>()) {
+      x = LayerForward(*conv, x);
+    } else if (auto* up = layer.ptr()->as<nn::ConvTranspose2d>()) {
+      x = LayerForward(*up, x);
+    } else {
+      x = layer.forward(x);
+    }
+  }
+  return x;
+}
+
+}  // namespace
+
 HeadOutput PostProcess(const at::Tensor& raw, const ModelConfig& config) {
   at::Tensor fmap = raw.permute({0, 2, 3, 1});
   HeadOutput out;
@@ -39,7 +92,8 @@ LinearHeadImpl::LinearHeadImpl(const ModelConfig& c) : patch_size(c.patch_size) 
 }
 
 at::Tensor LinearHeadImpl::forward_raw(const LayerTokens& tokens, int64_t H, int64_t W) {
-  at::Tensor feat = proj(tokens.back());  // [B, N, C*p*p]
+  // [B, N, C*p*p]; the post-processing's exp runs in float32.
+  at::Tensor feat = LayerForward(*proj, tokens.back()).to(at::kFloat);
   const int64_t B = feat.size(0);
   feat = feat.transpose(-1, -2).reshape({B, -1, H / patch_size, W / patch_size});
   return F::pixel_shuffle(feat, patch_size);
@@ -58,7 +112,8 @@ ResidualConvUnitImpl::ResidualConvUnitImpl(int64_t f) {
 }
 
 at::Tensor ResidualConvUnitImpl::forward(const at::Tensor& x) {
-  return conv2(torch::relu(conv1(torch::relu(x)))) + x;
+  // The residual sum in float32 (bf16 + float32 promotes), as in the transformer blocks.
+  return LayerForward(*conv2, torch::relu(LayerForward(*conv1, torch::relu(x)))).to(at::kFloat) + x;
 }
 
 FeatureFusionImpl::FeatureFusionImpl(int64_t f) {
@@ -67,17 +122,18 @@ FeatureFusionImpl::FeatureFusionImpl(int64_t f) {
   resConfUnit2 = register_module("resConfUnit2", ResidualConvUnit(f));
 }
 
+// In float32 whatever the dtype of x: the next convolution rounds its result to bf16 once.
 static at::Tensor Upsample2x(const at::Tensor& x) {
-  return F::interpolate(x, F::InterpolateFuncOptions()
-                               .scale_factor(std::vector<double>{2.0, 2.0})
-                               .mode(torch::kBilinear)
-                               .align_corners(true));
+  return F::interpolate(x.to(at::kFloat), F::InterpolateFuncOptions()
+                                              .scale_factor(std::vector<double>{2.0, 2.0})
+                                              .mode(torch::kBilinear)
+                                              .align_corners(true));
 }
 
 at::Tensor FeatureFusionImpl::forward(const at::Tensor& x0, const at::Tensor& x1) {
   at::Tensor out = x1.defined() ? x0 + resConfUnit1(x1) : x0;
   out = resConfUnit2(out);
-  return out_conv(Upsample2x(out));
+  return LayerForward(*out_conv, Upsample2x(out));
 }
 
 DptAdapterImpl::DptAdapterImpl(const DptDims& d, int64_t num_channels, int64_t p)
@@ -117,7 +173,8 @@ at::Tensor DptAdapterImpl::forward(const LayerTokens& tokens, int64_t H, int64_t
   for (int k = 0; k < 4; ++k) {
     const at::Tensor& t = tokens.at(dims.hooks[k]);  // [B, N, C]
     at::Tensor grid = t.transpose(1, 2).reshape({t.size(0), t.size(2), nh, nw});
-    layers[k] = layer_rn[k](act_postprocess[k]->as<nn::Sequential>()->forward(grid));
+    layers[k] =
+        LayerForward(*layer_rn[k], RunLayers(*act_postprocess[k]->as<nn::Sequential>(), grid));
   }
   // refinenet4's output is cropped to layer 3's size (DPTOutputAdapter_fix), for odd token grids.
   at::Tensor path = refinenet[3](layers[3]);
@@ -125,7 +182,8 @@ at::Tensor DptAdapterImpl::forward(const LayerTokens& tokens, int64_t H, int64_t
   path = refinenet[2](path, layers[2]);
   path = refinenet[1](path, layers[1]);
   path = refinenet[0](path, layers[0]);
-  return head->forward(path);
+  // The raw output in float32 for the post-processing (exp of depth and confidence).
+  return RunLayers(*head, path).to(at::kFloat);
 }
 
 DptHeadImpl::DptHeadImpl(const ModelConfig& c) {

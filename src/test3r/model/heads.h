@@ -91,4 +91,12 @@ TORCH_MODULE(DptHead);
 
 std::shared_ptr<HeadImpl> MakeHead(const ModelConfig& config);
 
+// A head layer's forward in its weight dtype: bf16 weights (Dust3r::set_matmul_dtype) give a bf16
+// result as a native bf16 kernel computes it (bf16 operands, float32 sums, one rounding), also
+// where LibTorch's own kernel would sum in bf16 (Bf16ProductsInFloat); float32 weights run the
+// module's forward unchanged.
+at::Tensor LayerForward(torch::nn::Conv2dImpl& conv, const at::Tensor& x);
+at::Tensor LayerForward(torch::nn::ConvTranspose2dImpl& conv, const at::Tensor& x);
+at::Tensor LayerForward(torch::nn::LinearImpl& linear, const at::Tensor& x);
+
 }  // namespace test3r::model

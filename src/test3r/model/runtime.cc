@@ -64,7 +64,7 @@ at::ScalarType ResolveDtype(const RuntimeOptions& o) {
     return HostCpu().NativeBf16() ? torch::kBFloat16 : torch::kFloat32;
   }
   if (o.dtype == "fp32") return torch::kFloat32;
-  if (o.dtype == "bf16") return torch::kBFloat16;
+  if (o.dtype == "bf16" || o.dtype == "bf16-all") return torch::kBFloat16;
   if (o.dtype == "fp16") {
     if (ResolveDevice(o).is_cpu()) {
       FailOption("dtype", o.dtype,
@@ -73,11 +73,12 @@ at::ScalarType ResolveDtype(const RuntimeOptions& o) {
     }
     return torch::kFloat16;
   }
-  FailOption("dtype", o.dtype, "expected auto, fp32, bf16 or fp16");
+  FailOption("dtype", o.dtype, "expected auto, fp32, bf16, bf16-all or fp16");
 }
 
 std::string DtypeName(const RuntimeOptions& o) {
   const at::ScalarType t = ResolveDtype(o);
+  if (o.dtype == "bf16-all") return o.dtype;
   return t == torch::kFloat32 ? "fp32" : t == torch::kBFloat16 ? "bf16" : "fp16";
 }
 
@@ -196,7 +197,7 @@ void PlaceModel(Dust3r& model, const RuntimeOptions& o) {
   const c10::Device device = ResolveDevice(o);
   const at::ScalarType dtype = ResolveDtype(o);
   model->to(device, torch::kFloat32);
-  model->set_matmul_dtype(dtype);
+  model->set_matmul_dtype(dtype, o.dtype == "bf16-all");
 }
 
 c10::Device ModelDevice(Dust3r& model) {
@@ -207,10 +208,10 @@ c10::Device ModelDevice(Dust3r& model) {
 OptionTable RuntimeOptionTable(RuntimeOptions* o, bool with_dtype) {
   OptionTable t{{"device", &o->device, "cpu or cuda"}};
   if (with_dtype)
-    t.push_back(
-        {"dtype", &o->dtype,
-         "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
-         "elsewhere), fp32, bf16 or fp16 (CUDA only) for the transformer blocks' matrix products"});
+    t.push_back({"dtype", &o->dtype,
+                 "auto (bf16 on CPUs with native bf16, AVX512-BF16 or AMX, and on CUDA; fp32 "
+                 "elsewhere), fp32, bf16, bf16-all (the heads' products in bf16 too) or fp16 "
+                 "(CUDA only) for the transformer blocks' matrix products"});
   t.push_back(OptionSpec{"threads", &o->threads,
                          "threads of LibTorch, OpenMP and OpenBLAS, the same for every run (0 = "
                          "the environment's: OMP_NUM_THREADS, else one per core)"}

@@ -16,8 +16,9 @@ namespace test3r::model {
 
 struct RuntimeOptions {
   std::string device = "cpu";  // cpu | cuda
-  // auto | fp32 | bf16 | fp16: the matrix products of the encoder and decoder blocks; the residual
-  // stream, LayerNorm, softmax, embeddings and heads stay fp32. auto: bf16 where
+  // auto | fp32 | bf16 | bf16-all | fp16: the matrix products of the encoder and decoder blocks
+  // (bf16-all: also of the heads' layers); the residual streams, LayerNorm, softmax, embeddings
+  // and the post-processing stay fp32 (Dust3r::set_matmul_dtype). auto: bf16 where
   // the CPU has native bf16 matrix kernels (AVX512-BF16 or AMX) and on CUDA, fp32 elsewhere.
   std::string dtype = "auto";
   // LibTorch's intra-op threads, OpenMP's and OpenBLAS's, all set to this (so that the same
@@ -40,7 +41,7 @@ c10::Device ResolveDevice(const RuntimeOptions& options);
 // Where the model's weights are (CPU for a model without parameters).
 c10::Device ModelDevice(Dust3r& model);
 at::ScalarType ResolveDtype(const RuntimeOptions& options);
-// "fp32" / "bf16" / "fp16": what ResolveDtype gives.
+// "fp32" / "bf16" / "bf16-all" / "fp16": what ResolveDtype gives (bf16-all: heads too).
 std::string DtypeName(const RuntimeOptions& options);
 // "device cpu, dtype fp32 (auto: AMD EPYC has no native bf16), 2 threads": what a command prints
 // once the model is placed.
@@ -85,7 +86,7 @@ struct ModelSource {
 // sets the source's prompts.
 Dust3r MakeModel(const ModelSource& source, const RuntimeOptions& runtime);
 
-// Moves the model to the device and casts the transformer to the dtype (heads stay float32).
+// Moves the model to the device and casts its products to the dtype (Dust3r::set_matmul_dtype).
 void PlaceModel(Dust3r& model, const RuntimeOptions& options);
 
 }  // namespace test3r::model
