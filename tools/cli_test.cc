@@ -130,11 +130,13 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
   for (const char* key :
        {"pair_seconds", "ttt_step_seconds", "naive_ttt_step_seconds", "matmul_gflops_fp32",
         "matmul_gflops_bf16", "pair_peak_rss_mb", "ttt_peak_rss_mb", "ttt_fast_step_seconds",
-        "ttt_fast_peak_rss_mb", "naive_ttt_peak_rss_mb", "attention_seconds", "attention_gflop"}) {
+        "ttt_fast_peak_rss_mb", "naive_ttt_peak_rss_mb", "attention_seconds", "attention_gflop",
+        "pair_gflop"}) {
     ASSERT_TRUE(j.contains(key)) << key;
     EXPECT_GT(j.at(key).get<double>(), 0) << key;
   }
   EXPECT_EQ(j.at("dtype"), "fp32");
+  EXPECT_EQ(j.at("bf16_flop_share").get<double>(), 0.0);
   EXPECT_FALSE(j.at("cpu").at("model").get<std::string>().empty());
   EXPECT_TRUE(j.at("cpu").contains("flags"));
   // The LibTorch the numbers were measured on: the version this binary was compiled against.
@@ -142,6 +144,30 @@ TEST(Cli, BenchJsonHasTheContractKeys) {
       std::to_string(TORCH_VERSION_MAJOR) + "." + std::to_string(TORCH_VERSION_MINOR) + ".";
   EXPECT_EQ(j.at("libtorch").at("version").get<std::string>().rfind(version, 0), 0u) << j;
   EXPECT_NE(j.at("libtorch").at("blas"), "unknown") << j;
+}
+
+// Under bf16 bench gives the share of the pair's FLOPs on bf16 operands (issue 23): the
+// blocks', and with bf16-all the heads' too; the embeddings, which the small config's few
+// channels make a large part of, stay float32.
+TEST(Cli, BenchBf16GivesTheShareOfItsFlops) {
+  TEST3R_REQUIRE_CLI();
+  std::vector<double> shares;
+  for (const char* dtype : {"bf16", "bf16-all"}) {
+    const CliResult r = RunCli(std::string("bench --dtype ") + dtype + " --random-init " +
+                               SmallConfig() + " --size 64 --iters 1 --threads 1 --json");
+    ASSERT_EQ(r.rc, 0) << r.err;
+    const nlohmann::json j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j.at("dtype"), dtype);
+    shares.push_back(j.at("bf16_flop_share").get<double>());
+    EXPECT_GT(shares.back(), 0.5) << dtype;
+    EXPECT_LT(shares.back(), 1.0) << dtype;
+    EXPECT_GT(j.at("bf16_attention_flop_share").get<double>(), 0.0) << dtype;
+  }
+  EXPECT_GT(shares[1], shares[0]);
+  const CliResult text =
+      RunCli("bench --dtype bf16-all --random-init " + SmallConfig() + " --size 64 --iters 1");
+  ASSERT_EQ(text.rc, 0) << text.err;
+  EXPECT_NE(text.out.find("of the pair's GFLOP"), std::string::npos) << text.out;
 }
 
 TEST(Cli, VersionNamesTheLibTorchAndItsBlas) {

@@ -29,7 +29,8 @@ void RunBench(const BenchArgs& a) {
   const perf::NetworkBenchReport r = perf::RunNetworkBench(
       net, model::DtypeName(a.runtime),
       {input.LandscapeHeight(), input.size, a.iters, a.ttt, a.prompt_length, a.trace});
-  std::cout << (a.json ? perf::NetworkBenchJson(r) : perf::FormatNetworkBench(r, net->config()));
+  std::cout << (a.json ? perf::NetworkBenchJson(r, net->config())
+                       : perf::FormatNetworkBench(r, net->config()));
 }
 
 }  // namespace

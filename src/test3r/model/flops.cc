@@ -2,21 +2,44 @@
 
 namespace test3r::model {
 
+namespace {
+
+double Tokens(const ModelConfig& c, int64_t H, int64_t W) {
+  return static_cast<double>(H / c.patch_size) * static_cast<double>(W / c.patch_size);
+}
+
+double PatchEmbedFlops(const ModelConfig& c, int64_t H, int64_t W) {  // one image
+  return 2 * Tokens(c, H, W) * 3 * c.patch_size * c.patch_size * c.enc_embed_dim;
+}
+
+double DecoderEmbedFlops(const ModelConfig& c, int64_t H, int64_t W) {  // one view
+  return 2 * Tokens(c, H, W) * c.enc_embed_dim * c.dec_embed_dim;
+}
+
+// q k^T and p v of one pair: self-attention in the encoder (two images) and both decoders,
+// cross-attention in both decoders.
+double PairAttentionFlops(const ModelConfig& c, int64_t H, int64_t W) {
+  const double n = Tokens(c, H, W);
+  return 2 * c.enc_depth * 4 * n * n * c.enc_embed_dim +
+         2 * c.dec_depth * 2 * 4 * n * n * c.dec_embed_dim;
+}
+
+}  // namespace
+
 double EncoderFlops(const ModelConfig& c, int64_t H, int64_t W) {
-  const double n = static_cast<double>(H / c.patch_size) * static_cast<double>(W / c.patch_size);
-  const double d = c.enc_embed_dim, m = c.enc_mlp_dim(), p = c.patch_size;
-  const double embed = 2 * n * 3 * p * p * d;
+  const double n = Tokens(c, H, W);
+  const double d = c.enc_embed_dim, m = c.enc_mlp_dim();
   const double block = 2 * n * d * 3 * d + 4 * n * n * d + 2 * n * d * d + 4 * n * d * m;
-  return embed + c.enc_depth * block;
+  return PatchEmbedFlops(c, H, W) + c.enc_depth * block;
 }
 
 double DecoderFlops(const ModelConfig& c, int64_t H, int64_t W) {
-  const double n = static_cast<double>(H / c.patch_size) * static_cast<double>(W / c.patch_size);
-  const double e = c.enc_embed_dim, d = c.dec_embed_dim, m = c.dec_mlp_dim();
+  const double n = Tokens(c, H, W);
+  const double d = c.dec_embed_dim, m = c.dec_mlp_dim();
   const double self_attn = 2 * n * d * 3 * d + 4 * n * n * d + 2 * n * d * d;
   const double cross_attn = 2 * n * d * d * 4 + 4 * n * n * d;
   const double block = self_attn + cross_attn + 4 * n * d * m;
-  return 2 * (2 * n * e * d + c.dec_depth * block);
+  return 2 * (DecoderEmbedFlops(c, H, W) + c.dec_depth * block);
 }
 
 double HeadFlops(const ModelConfig& c, int64_t H, int64_t W) {
@@ -42,6 +65,20 @@ double HeadFlops(const ModelConfig& c, int64_t H, int64_t W) {
   const double r8 = 64 * hw, r16 = 256 * hw;
   flops += 2 * 9 * r8 * f * (f / 2) + 2 * 9 * r16 * (f / 2) * last + 2 * r16 * last * channels;
   return flops;
+}
+
+double PairFlops(const ModelConfig& c, int64_t H, int64_t W) {
+  return 2 * EncoderFlops(c, H, W) + DecoderFlops(c, H, W) + 2 * HeadFlops(c, H, W);
+}
+
+Bf16FlopShares Bf16PairFlopShares(const ModelConfig& c, int64_t H, int64_t W, bool heads) {
+  const double pair = PairFlops(c, H, W);
+  const double float32 = 2 * PatchEmbedFlops(c, H, W) + 2 * DecoderEmbedFlops(c, H, W) +
+                         (heads ? 0.0 : 2 * HeadFlops(c, H, W));
+  Bf16FlopShares s;
+  s.bf16 = 1 - float32 / pair;
+  s.attention = PairAttentionFlops(c, H, W) / pair;
+  return s;
 }
 
 }  // namespace test3r::model

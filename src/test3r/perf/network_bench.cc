@@ -268,7 +268,10 @@ nlohmann::json LibTorchJson(const model::LibTorchInfo& t) {
           {"cuda_build", t.cuda}};
 }
 
-std::string NetworkBenchJson(const NetworkBenchReport& r) {
+std::string NetworkBenchJson(const NetworkBenchReport& r, const model::ModelConfig& config) {
+  const bool bf16 = r.dtype == "bf16" || r.dtype == "bf16-all";
+  const model::Bf16FlopShares shares =
+      model::Bf16PairFlopShares(config, r.options.height, r.options.width, r.dtype == "bf16-all");
   nlohmann::json j = {
       {"height", r.options.height},
       {"width", r.options.width},
@@ -282,6 +285,9 @@ std::string NetworkBenchJson(const NetworkBenchReport& r) {
       {"pair_peak_rss_mb", r.pair_peak_rss_mb},
       {"attention_seconds", r.pair.attention},
       {"attention_gflop", r.pair.attention_gflop},
+      {"pair_gflop", model::PairFlops(config, r.options.height, r.options.width) / 1e9},
+      {"bf16_flop_share", bf16 ? shares.bf16 : 0.0},
+      {"bf16_attention_flop_share", bf16 ? shares.attention : 0.0},
       {"matmul_gflops_fp32", r.matmul_gflops_fp32},
       {"matmul_gflops_bf16", r.matmul_gflops_bf16},
       {"cpu",
@@ -314,6 +320,16 @@ std::string FormatNetworkBench(const NetworkBenchReport& r, const model::ModelCo
     << std::defaultfloat
     << FormatPairStages(r.pair, config, o.height, o.width,
                         r.dtype == "fp32" ? r.matmul_gflops_fp32 : r.matmul_gflops_bf16);
+  if (r.dtype == "bf16" || r.dtype == "bf16-all") {
+    const bool heads = r.dtype == "bf16-all";
+    const model::Bf16FlopShares shares =
+        model::Bf16PairFlopShares(config, o.height, o.width, heads);
+    s << std::fixed << std::setprecision(1) << "bf16 operands, float32 sums: " << 100 * shares.bf16
+      << " % of the pair's GFLOP (attention " << 100 * shares.attention
+      << " %, in the fused kernel's float32 microkernels); float32: the embeddings"
+      << (heads ? "" : " and heads") << ", " << 100 * shares.float32() << " %\n"
+      << std::defaultfloat;
+  }
   if (r.ttt) {
     s << "\nTest3R step (deep prompts, Np = " << o.prompt_length << ")\n" << FormatTttStep(*r.ttt);
   }

@@ -82,9 +82,11 @@ NetworkBenchReport RunNetworkBench(model::Dust3r& net, const std::string& dtype,
                                    const NetworkBenchOptions& options);
 // The `bench --json` contract: pair_seconds, ttt_step_seconds and naive_ttt_step_seconds (with
 // ttt), dtype, matmul_gflops_fp32, matmul_gflops_bf16, pair_peak_rss_mb, ttt_peak_rss_mb (with
-// ttt), cpu {model, flags, native_bf16}, and the per-stage seconds; with ttt also
-// ttt_fast_step_seconds, ttt_fast_peak_rss_mb and naive_ttt_peak_rss_mb.
-std::string NetworkBenchJson(const NetworkBenchReport& report);
+// ttt), cpu {model, flags, native_bf16}, and the per-stage seconds; pair_gflop and, for bf16
+// and bf16-all runs, the shares of it on bf16 operands (bf16_flop_share) and in attention within
+// that (bf16_attention_flop_share), 0 otherwise; with ttt also ttt_fast_step_seconds,
+// ttt_fast_peak_rss_mb and naive_ttt_peak_rss_mb.
+std::string NetworkBenchJson(const NetworkBenchReport& report, const model::ModelConfig& config);
 // The text `test3r bench` prints: CPU and both matrix rates, then the stage tables.
 std::string FormatNetworkBench(const NetworkBenchReport& report, const model::ModelConfig& config);
 
