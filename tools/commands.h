@@ -20,12 +20,13 @@ void RegisterEvalMerge(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 void RegisterView(CLI::App& app);
+void RegisterConvert(CLI::App& app);
 
 inline void RegisterCommands(CLI::App& app) {
-  for (auto* add :
-       {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages, RegisterTune,
-        RegisterReconstruct, RegisterAlign, RegisterBenchScene, RegisterSynth, RegisterMetrics,
-        RegisterEval, RegisterEvalMerge, RegisterTrain, RegisterDemo, RegisterView})
+  for (auto* add : {RegisterInspect, RegisterInfer, RegisterBench, RegisterSampleImages,
+                    RegisterTune, RegisterReconstruct, RegisterAlign, RegisterBenchScene,
+                    RegisterSynth, RegisterMetrics, RegisterEval, RegisterEvalMerge, RegisterTrain,
+                    RegisterDemo, RegisterView, RegisterConvert})
     add(app);
 }
 
