@@ -157,6 +157,8 @@ TEST(BadInputCli, EveryCaseFailsOnOneLineAndWritesNothing) {
        "100000:complete"},
       {"synth --antialias 0", "synth --out {D}/out --antialias 0", "--antialias 0"},
       {"demo --views 1", "demo --out {D}/out --views 1", "--views 1"},
+      {"demo --scenes bogus", "demo --out {D}/out --scenes bogus", "bogus"},
+      {"demo --style bogus", "demo --out {D}/out --style bogus", "bogus"},
       {"1x1 image", "reconstruct " + model + "{D}/a.png {D}/tiny.png --out {D}/out",
        "image {D}/tiny.png (1x1): smaller than one 16x16 patch"},
       {"--viewer-points 0", "reconstruct " + model + pair + "--viewer-points 0 --out {D}/out",

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -45,21 +47,60 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   for (const char* f : {"model.safetensors", "config.json", "loss.csv", "loss.png"})
     EXPECT_TRUE(fs::exists(dir + "/model/" + f)) << f;
 
-  // The demo renders its held-out scene at the model's input size, reconstructs it twice, scores
-  // both and writes both reconstructions.
+  // The demo renders its two held-out scenes (in the training domain, then shifted) at the
+  // model's input size, reconstructs each three times, scores every run and writes every
+  // reconstruction, one comparison page per scene and an index linking both.
   r = Cli("demo --weights " + dir + "/model --out " + dir + "/demo --views 3 " +
           "--ttt-epochs 1 --prompt-length 4 --max-triplets 6");
   ASSERT_EQ(r.rc, 0) << r.err;
-  EXPECT_NE(r.out.find("scene: 3 views 64x48"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("in-domain scene: 3 views 64x48, style mixed, focal 0.7-1.1"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("shifted scene: 3 views 64x48, style pastel, focal 1.2-1.6"),
+            std::string::npos)
+      << r.out;
   EXPECT_NE(r.out.find("Acc"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("DUSt3R + Test3R "), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("DUSt3R + Test3R-S"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("AbsRel   d<1.25"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("constant depth"), std::string::npos) << r.out;
-  for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
-                        "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb",
-                        "index.html", "dust3r/viewer.html", "test3r_s/viewer.html"})
-    EXPECT_TRUE(fs::exists(dir + "/demo/" + f)) << f;
+  EXPECT_NE(r.out.find("open " + dir + "/demo/index.html for both scenes"), std::string::npos)
+      << r.out;
+  for (const char* scene : {"in_domain", "shifted"}) {
+    for (const char* f : {"dust3r/scene.ply", "dust3r/scene.glb", "dust3r/cameras.json",
+                          "test3r/scene.ply", "test3r/cameras.json", "test3r_s/scene.glb",
+                          "index.html", "dust3r/viewer.html", "test3r_s/viewer.html"})
+      EXPECT_TRUE(fs::exists(dir + "/demo/" + scene + "/" + f)) << scene << "/" << f;
+  }
+  std::ifstream index(dir + "/demo/index.html");
+  const std::string links((std::istreambuf_iterator<char>(index)), {});
+  EXPECT_NE(links.find("href=\"in_domain/index.html\""), std::string::npos) << links;
+  EXPECT_NE(links.find("href=\"shifted/index.html\""), std::string::npos) << links;
+
+  // convert: the trained weights as float16, loadable; no silent overwrite.
+  r = RunCli("convert --weights " + dir + "/model --out " + dir + "/half --half");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  r = RunCli("inspect --weights " + dir + "/half");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("dtype:        F16"), std::string::npos) << r.out;
+  r = RunCli("convert --weights " + dir + "/model --out " + dir + "/half");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("--out " + dir + "/half: model.safetensors exists: pass --overwrite"),
+            std::string::npos)
+      << r.err;
+
+  // One scene, its preset overridden (here into the in-domain scene above, which this barely
+  // trained model predicts finitely): no index.
+  r = Cli("demo --weights " + dir + "/model --out " + dir + "/demo1 --views 3 --scenes shifted " +
+          "--scene-seed 4243 --style mixed --focal-range 0.7,1.1 --ttt-epochs 1 " +
+          "--prompt-length 4 --max-triplets 6 --no-viewer");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("shifted scene: 3 views 64x48, style mixed, focal 0.7-1.1 image widths, "
+                       "seed 4243"),
+            std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("in-domain scene"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir + "/demo1/index.html"));
 
   // Bad input: one line naming the problem, nothing written.
   r = Cli("train --data " + dir + "/missing --config " + dir + "/tiny.json --out " + dir + "/bad");
@@ -108,8 +149,8 @@ TEST(TrainCli, TrainsThenTheDemoRunsWithTheResult) {
   r = RunCli("view " + dir + "/demo");
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("/demo/index.html"), std::string::npos) << r.out;
-  r = RunCli("view " + dir + "/demo/test3r");
-  EXPECT_NE(r.out.find("/demo/test3r/viewer.html"), std::string::npos) << r.out;
+  r = RunCli("view " + dir + "/demo/shifted/test3r");
+  EXPECT_NE(r.out.find("/demo/shifted/test3r/viewer.html"), std::string::npos) << r.out;
   r = RunCli("view " + dir + "/data");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.err.find("no viewer.html"), std::string::npos) << r.err;

@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <iomanip>
 #include <ostream>
@@ -108,6 +109,7 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
   CheckRangesOf(options, DemoOptionTable);
   const model::InputSize input = net->config().Input();
   DemoResult result;
+  result.name = options.name;
   // 1. The held-out scene, in the synthetic dataset layout, at the model's input size.
   synth::SynthOptions& scene = result.scene;
   scene.scenes = 1;
@@ -203,7 +205,7 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
     viewer::ViewerOptions view;
     view.max_points = options.viewer_points;
     view.conf_threshold = recon.align.min_conf_thr;
-    view.title = "test3r demo: DUSt3R, + Test3R, + Test3R-S";
+    view.title = "test3r demo, " + options.name + " scene: DUSt3R, + Test3R, + Test3R-S";
     result.page = (fs::path(options.out_dir) / "index.html").string();
     viewer::WriteComparisonHtml(result.page, page, view);
   }
@@ -237,10 +239,57 @@ std::string FormatDemoTable(const DemoResult& result) {
   return t.str();
 }
 
+std::vector<DemoOptions> DemoScenes(const std::string& which, const DemoOptions& base) {
+  DemoOptions in_domain = base;
+  in_domain.name = "in-domain";
+  in_domain.scene_seed = 4243;
+  in_domain.style = "mixed";
+  in_domain.focal_min = 0.7;
+  in_domain.focal_max = 1.1;
+  DemoOptions shifted = base;
+  shifted.name = "shifted";
+  shifted.scene_seed = 4242;
+  shifted.style = "pastel";
+  shifted.focal_min = 1.2;
+  shifted.focal_max = 1.6;
+  std::vector<DemoOptions> scenes;
+  if (which == "both")
+    scenes = {in_domain, shifted};
+  else if (which == "in-domain")
+    scenes = {in_domain};
+  else if (which == "shifted")
+    scenes = {shifted};
+  else
+    Fail("demo: --scenes ", which, ": expected both, in-domain or shifted");
+  for (DemoOptions& scene : scenes) {
+    std::string folder = scene.name;
+    std::replace(folder.begin(), folder.end(), '-', '_');
+    scene.out_dir = (fs::path(base.out_dir) / folder).string();
+  }
+  return scenes;
+}
+
+std::string WriteDemoIndex(const std::string& out_dir, const std::vector<DemoOptions>& scenes,
+                           const std::vector<DemoResult>& results) {
+  std::vector<viewer::PageLink> links;
+  for (size_t k = 0; k < scenes.size() && k < results.size(); ++k) {
+    if (results[k].page.empty()) continue;
+    const DemoOptions& o = scenes[k];
+    std::ostringstream caption;
+    caption << o.views << " views, style " << o.style << ", focal " << o.focal_min << "-"
+            << o.focal_max << " image widths, data seed " << o.scene_seed << "\n\n"
+            << FormatDemoTable(results[k]);
+    links.push_back({o.name + " scene", fs::relative(results[k].page, out_dir).generic_string(),
+                     caption.str()});
+  }
+  if (links.empty()) return "";
+  const std::string page = (fs::path(out_dir) / "index.html").string();
+  viewer::WriteLinksHtml(page, "test3r demo: the bundled model without and with Test3R", links);
+  return page;
+}
+
 OptionTable DemoOptionTable(DemoOptions* o) {
   return {{"out", &o->out_dir, "output directory"},
-          OptionSpec{"scene-seed", &o->scene_seed, "seed of the rendered scene"}.AnyValue(),
-          {"style", &o->style, "scene style (mixed is the training style)"},
           OptionSpec{"views", &o->views, "views of the scene"}.Range(2, 64),
           OptionSpec{"viewer-points", &o->viewer_points, "at most this many points per page scene"}
               .Range(1, exporter::kMaxViewerPoints)};
@@ -249,9 +298,9 @@ OptionTable DemoOptionTable(DemoOptions* o) {
 DemoHooks TextHooks(const DemoOptions& o, std::ostream& out, std::ostream& err) {
   DemoHooks hooks;
   hooks.scene_ready = [o, &out](const DemoResult& r) {
-    out << "scene: " << o.views << " views " << r.scene.width << "x" << r.scene.height << ", style "
-        << o.style << ", focal " << o.focal_min << "-" << o.focal_max << " image widths, seed "
-        << o.scene_seed << " -> " << r.scene_dir << "\n";
+    out << o.name << " scene: " << o.views << " views " << r.scene.width << "x" << r.scene.height
+        << ", style " << o.style << ", focal " << o.focal_min << "-" << o.focal_max
+        << " image widths, seed " << o.scene_seed << " -> " << r.scene_dir << "\n";
   };
   hooks.run_started = [&out](const DemoRun& run) {
     if (!run.tune) return;
@@ -272,11 +321,11 @@ DemoHooks TextHooks(const DemoOptions& o, std::ostream& out, std::ostream& err) 
 }
 
 std::string DescribeDemo(const DemoResult& r) {
-  std::string text = "\n" + FormatDemoTable(r) +
+  std::string text = "\n" + r.name + " scene\n" + FormatDemoTable(r) +
                      "(Acc / Comp: mean and median distances after the protocol's normalisation, "
                      "lower is better; NC: normal consistency, higher is better)\n";
   if (!r.page.empty())
-    text += "open " + r.page + " in a browser to see the three reconstructions\n";
+    text += "open " + r.page + " in a browser to see the three reconstructions of this scene\n";
   return text;
 }
 

@@ -1,8 +1,9 @@
 #pragma once
 
-// test3r demo: renders a held-out synthetic scene (a style and focal range the bundled model never
-// saw in training), reconstructs it with a model without Test3R, with Test3R (deep prompts) and
-// with Test3R-S (shallow), scores each against the ground truth and exports each reconstruction.
+// test3r demo: renders held-out synthetic scenes, one in the bundled model's training domain and
+// one shifted (a style and focal range it never saw), reconstructs each with the model without
+// Test3R, with Test3R (deep prompts) and with Test3R-S (shallow), scores every run against the
+// ground truth and exports every reconstruction.
 
 #include <cstdint>
 #include <functional>
@@ -21,7 +22,8 @@ namespace test3r::demo {
 
 struct DemoOptions {
   std::string out_dir = "demo_out";
-  // The held-out domain of docs/results.md.
+  std::string name = "shifted";  // the scene's name in the output and on the pages
+  // The held-out shifted domain of docs/results.md.
   uint64_t scene_seed = 4242;
   std::string style = "pastel";
   bool viewer = true;  // each run's viewer.html and the comparison page index.html
@@ -33,8 +35,19 @@ struct DemoOptions {
   static ttt::TuneOptions DefaultTuning();
 };
 
-// out, scene-seed, style, views, viewer-points (the focal range and Test3R by the caller).
+// out, views, viewer-points (the scenes, focal range and Test3R by the caller).
 OptionTable DemoOptionTable(DemoOptions* options);
+
+// The demo's scenes, each held out: their data seeds are used by no training or evaluation set
+// (training: data seeds 11 and 12; docs/results.md: 2, 3, 4001 and 5001; and a synthetic scene is
+// a function of its data seed and index).
+//   "in-domain": the training style (mixed) and focal range (0.7-1.1 image widths), data seed
+//     4243: what the bundled model is competent on;
+//   "shifted": style pastel, focal 1.2-1.6 (results.md's shifted domain), data seed 4242: where
+//     Test3R's effect is the point.
+// `which` is "both" (in-domain, then shifted), "in-domain" or "shifted"; each keeps `base`'s other
+// options and writes under base.out_dir/<name with '_' for '-'>.
+std::vector<DemoOptions> DemoScenes(const std::string& which, const DemoOptions& base);
 
 struct DemoRun {
   std::string label;  // "DUSt3R", "DUSt3R + Test3R", "DUSt3R + Test3R-S"
@@ -49,6 +62,7 @@ struct DemoRun {
 };
 
 struct DemoResult {
+  std::string name;  // the scene's, from DemoOptions
   synth::SynthOptions scene;
   // What a constant depth per view scores (the "no skill" reference; NaN until a run is scored).
   eval::ViewDepthMetrics constant_depth = eval::MeanViewDepth({});
@@ -71,6 +85,11 @@ DemoResult RunDemo(model::Dust3r& net, const DemoOptions& options, const DemoHoo
 DemoHooks TextHooks(const DemoOptions& options, std::ostream& out, std::ostream& err);
 // The table, the metric legend and the page to open.
 std::string DescribeDemo(const DemoResult& result);
+
+// With several scenes: out_dir/index.html, a page that links each scene's comparison page with
+// its table; returns its path ("" when no scene wrote a page).
+std::string WriteDemoIndex(const std::string& out_dir, const std::vector<DemoOptions>& scenes,
+                           const std::vector<DemoResult>& results);
 
 // The metric table: one row per run (Acc, Acc-med, Comp, Comp-med, NC, NC-med, then depth AbsRel
 // and delta < 1.25), then a "constant depth" row with the reference's depth metrics.

@@ -322,6 +322,25 @@ void WriteComparisonHtml(const std::string& path, const ComparisonPage& page,
   WriteFileAtomic(path, ComparisonHtml(page, options));
 }
 
+std::string LinksHtml(const std::string& title, const std::vector<PageLink>& links) {
+  std::string html = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" +
+                     HtmlEscape(title) +
+                     "</title><style>body{font-family:sans-serif;margin:2em}"
+                     "pre{background:#f4f4f4;padding:.6em}</style></head><body>\n<h1>" +
+                     HtmlEscape(title) + "</h1>\n";
+  for (const PageLink& link : links) {
+    html +=
+        "<h2><a href=\"" + HtmlEscape(link.href) + "\">" + HtmlEscape(link.label) + "</a></h2>\n";
+    if (!link.caption.empty()) html += "<pre>" + HtmlEscape(link.caption) + "</pre>\n";
+  }
+  return html + "</body></html>\n";
+}
+
+void WriteLinksHtml(const std::string& path, const std::string& title,
+                    const std::vector<PageLink>& links) {
+  WriteFileAtomic(path, LinksHtml(title, links));
+}
+
 std::string FindPage(const std::string& dir) {
   namespace fs = std::filesystem;
   for (const char* name : {"index.html", "viewer.html"}) {

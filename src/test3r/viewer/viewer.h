@@ -102,6 +102,17 @@ std::string ComparisonHtml(const ComparisonPage& page, const ViewerOptions& opti
 void WriteComparisonHtml(const std::string& path, const ComparisonPage& page,
                          const ViewerOptions& options = {});
 
+// A plain page of links to other pages (e.g. the demo's one comparison page per scene), each with
+// a caption shown as preformatted text (a metric table); hrefs relative to the page.
+struct PageLink {
+  std::string label;
+  std::string href;
+  std::string caption;
+};
+std::string LinksHtml(const std::string& title, const std::vector<PageLink>& links);
+void WriteLinksHtml(const std::string& path, const std::string& title,
+                    const std::vector<PageLink>& links);
+
 // The page of an output folder: its index.html (demo) or viewer.html (reconstruct, align), as an
 // absolute path; an Error naming the folder when it has neither.
 std::string FindPage(const std::string& dir);

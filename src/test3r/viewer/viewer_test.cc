@@ -377,3 +377,20 @@ TEST(SceneAdapter, DegenerateCamerasGetANominalFrustum) {
 
 }  // namespace
 }  // namespace test3r::viewer
+
+namespace test3r::viewer {
+namespace {
+
+TEST(ViewerLinks, LinksEachPageWithItsEscapedCaption) {
+  const std::string html =
+      LinksHtml("demo <scenes>", {{"in-domain", "in_domain/index.html", "Acc 0.1 & <b>"},
+                                  {"shifted", "shifted/index.html", ""}});
+  EXPECT_NE(html.find("<title>demo &lt;scenes&gt;</title>"), std::string::npos) << html;
+  EXPECT_NE(html.find("<a href=\"in_domain/index.html\">in-domain</a>"), std::string::npos);
+  EXPECT_NE(html.find("<pre>Acc 0.1 &amp; &lt;b&gt;</pre>"), std::string::npos) << html;
+  EXPECT_NE(html.find("<a href=\"shifted/index.html\">shifted</a>"), std::string::npos);
+  EXPECT_EQ(html.find("<pre></pre>"), std::string::npos) << html;
+}
+
+}  // namespace
+}  // namespace test3r::viewer
