@@ -104,6 +104,9 @@ if(NOT TEST3R_CORE_ONLY)
   list(FILTER TEST3R_TOOL_SOURCES EXCLUDE REGEX "_test(ing)?\\.cc$")
   add_executable(test3r_cli ${TEST3R_TOOL_SOURCES})
   test3r_pch_for_torch_sources(${TEST3R_TOOL_SOURCES})
+  # The commands are thin, and each parses CLI11 and the library headers again (20-30 s a unit
+  # on 2 cores): compiled as a few unity units, the CLI takes a third of the time.
+  set_target_properties(test3r_cli PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
   set_target_properties(test3r_cli PROPERTIES OUTPUT_NAME test3r)
   target_link_libraries(test3r_cli PRIVATE test3r_demo test3r_perf test3r_train test3r_exporter
                         CLI11::CLI11)

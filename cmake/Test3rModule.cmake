@@ -1,12 +1,48 @@
 # test3r_pch_for_torch_sources(SOURCES...)
-# The precompiled <torch/torch.h> is a 570 MB file that GCC loads whole: about 11 s per translation
-# unit on the 2-core machines, more than a light source takes to compile (a CLI command parses in
-# 8-12 s without it, 20-25 s with it). Only the sources that include <torch/torch.h> themselves
-# (where it saves about 12 s) get it.
+# The precompiled <torch/torch.h> is a 570 MB file that GCC loads whole, about 11 s per
+# translation unit on the 2-core machines: it saves about 12 s on a unit that parses LibTorch's
+# frontend headers (model/heads.cc: 22 s against 34 s) and costs 11 s on one that does not
+# (tools/cmd_view.cc: 23 s against 12 s). So a source gets it only when its includes, followed
+# through the project's own headers, reach a <torch/...> header (test3r_reaches_torch).
+function(test3r_reaches_torch file out)
+  get_property(known GLOBAL PROPERTY "test3r_torch:${file}" SET)
+  if(known)
+    get_property(result GLOBAL PROPERTY "test3r_torch:${file}")
+    set(${out} ${result} PARENT_SCOPE)
+    return()
+  endif()
+  set_property(GLOBAL PROPERTY "test3r_torch:${file}" FALSE)  # include cycles end here
+  set(result FALSE)
+  get_filename_component(here ${file} DIRECTORY)
+  file(STRINGS ${file} includes REGEX "^#include [<\"]")
+  foreach(line ${includes})
+    if(line MATCHES "^#include <torch/")
+      set(result TRUE)
+      break()
+    elseif(line MATCHES "^#include \"([^\"]+)\"")
+      set(header ${CMAKE_MATCH_1})
+      if(EXISTS ${here}/${header})
+        set(header ${here}/${header})
+      elseif(EXISTS ${PROJECT_SOURCE_DIR}/src/${header})
+        set(header ${PROJECT_SOURCE_DIR}/src/${header})
+      else()
+        continue()  # generated or not ours
+      endif()
+      test3r_reaches_torch(${header} reaches)
+      if(reaches)
+        set(result TRUE)
+        break()
+      endif()
+    endif()
+  endforeach()
+  set_property(GLOBAL PROPERTY "test3r_torch:${file}" ${result})
+  set(${out} ${result} PARENT_SCOPE)
+endfunction()
+
 function(test3r_pch_for_torch_sources)
   foreach(src ${ARGN})
-    file(STRINGS ${src} includes_torch REGEX "^#include <torch/torch\\.h>")
-    if(NOT includes_torch)
+    test3r_reaches_torch(${src} reaches)
+    if(NOT reaches)
       set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR}
                                   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
     endif()
