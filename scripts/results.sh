@@ -5,7 +5,7 @@
 #   2. Test3R's learning rate chosen on shifted validation scenes (data seed 2), criterion fixed
 #      before the test scenes run: the lowest mean depth AbsRel;
 #   3. the shifted test scenes with and without Test3R (deep, shallow; l1 and scale-invariant).
-# Usage: scripts/results.sh [OUT_DIR]   (after scripts/setup.sh; about 25 minutes on 2 cores)
+# Usage: scripts/results.sh [OUT_DIR]   (after scripts/setup.sh; about 37 minutes on 2 cores with the DPT-head model)
 # Each evaluation runs as two shards of one thread each (faster than one process of two threads
 # for this small model), joined by eval-merge.
 set -euo pipefail
