@@ -308,6 +308,9 @@ def test_ctrl_c_stops_the_alignment_at_the_next_iteration(synth_views):
     """A real SIGINT (no progress callback) during a long alignment raises KeyboardInterrupt."""
     script = f"""
 import os, signal, threading, time, test3r
+# A shell that starts a job in the background (e.g. `nohup ... &`) hands it SIGINT ignored, and
+# Python then installs no handler: the test is about the module, so take Python's default back.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 model = test3r.Model(weights={str(BUNDLED)!r}, dtype="fp32", threads=1)
 threading.Timer(2.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
 start = time.perf_counter()
@@ -447,6 +450,9 @@ def test_ctrl_c_stops_an_infer_that_waits_for_a_tune(synth_views):
     KeyboardInterrupt there; the tune, stopped later by its callback, restores the prompts."""
     script = f"""
 import os, signal, threading, time, test3r
+# A shell that starts a job in the background (e.g. `nohup ... &`) hands it SIGINT ignored, and
+# Python then installs no handler: the test is about the module, so take Python's default back.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 model = test3r.Model(random_init={str(RANDOM_CONFIG)!r}, dtype="fp32", threads=1)
 views = {[str(p) for p in synth_views]!r}
 started, stop = threading.Event(), threading.Event()
