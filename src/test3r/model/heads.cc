@@ -29,9 +29,15 @@ at::Tensor LayerForward(nn::ConvTranspose2dImpl& conv, const at::Tensor& x) {
   if (!Bf16ProductsInFloat(w)) return conv.forward(x.to(w.scalar_type()));
   const auto& o = conv.options;
   const at::Tensor b = conv.bias.defined() ? conv.bias.to(at::kFloat) : at::Tensor();
+  // A transposed convolution's padding is always the explicit array: a c10::variant in LibTorch
+  // 1.13, a std::variant in 2.x.
+#if TORCH_VERSION_MAJOR >= 2
+  const auto& padding = std::get<torch::ExpandingArray<2>>(o.padding());
+#else
+  const auto& padding = c10::get<torch::ExpandingArray<2>>(o.padding());
+#endif
   return at::conv_transpose2d(x.to(w.scalar_type()).to(at::kFloat), w.to(at::kFloat), b, o.stride(),
-                              c10::get<torch::ExpandingArray<2>>(o.padding()), o.output_padding(),
-                              o.groups(), o.dilation())
+                              padding, o.output_padding(), o.groups(), o.dilation())
       .to(w.scalar_type());
 }
 
