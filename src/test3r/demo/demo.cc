@@ -240,27 +240,27 @@ std::string FormatDemoTable(const DemoResult& result) {
 }
 
 std::vector<DemoOptions> DemoScenes(const std::string& which, const DemoOptions& base) {
-  DemoOptions in_domain = base;
-  in_domain.name = "in-domain";
-  in_domain.scene_seed = 4243;
-  in_domain.style = "mixed";
-  in_domain.focal_min = 0.7;
-  in_domain.focal_max = 1.1;
-  DemoOptions shifted = base;
-  shifted.name = "shifted";
-  shifted.scene_seed = 4242;
-  shifted.style = "pastel";
-  shifted.focal_min = 1.2;
-  shifted.focal_max = 1.6;
-  std::vector<DemoOptions> scenes;
-  if (which == "both")
-    scenes = {in_domain, shifted};
-  else if (which == "in-domain")
-    scenes = {in_domain};
-  else if (which == "shifted")
-    scenes = {shifted};
-  else
+  struct Preset {
+    const char* name;
+    uint64_t seed;
+    const char* style;
+    double focal_min, focal_max;
+  };
+  static constexpr Preset kPresets[] = {{"in-domain", 4243, "mixed", 0.7, 1.1},
+                                        {"shifted", 4242, "pastel", 1.2, 1.6}};
+  if (which != "both" && which != "in-domain" && which != "shifted")
     Fail("demo: --scenes ", which, ": expected both, in-domain or shifted");
+  std::vector<DemoOptions> scenes;
+  for (const Preset& preset : kPresets) {
+    if (which != "both" && which != preset.name) continue;
+    DemoOptions scene = base;
+    scene.name = preset.name;
+    scene.scene_seed = preset.seed;
+    scene.style = preset.style;
+    scene.focal_min = preset.focal_min;
+    scene.focal_max = preset.focal_max;
+    scenes.push_back(scene);
+  }
   for (DemoOptions& scene : scenes) {
     std::string folder = scene.name;
     std::replace(folder.begin(), folder.end(), '-', '_');
