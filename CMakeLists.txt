@@ -12,6 +12,8 @@ endif()
 # header-only libraries, so it builds on GPU machines that have nothing but a PyTorch install.
 option(TEST3R_CORE_ONLY "Build only the LibTorch core, its tests and the benchmark" OFF)
 option(TEST3R_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(TEST3R_UNITY_BUILD "Compile the libraries' LibTorch sources a few to a unit (faster full builds)" ON)
+set(TEST3R_UNITY_BATCH_SIZE 4 CACHE STRING "Sources per unity unit with TEST3R_UNITY_BUILD")
 option(TEST3R_SANITIZE_PARSERS "Build only the parser tests with ASan+UBSan (no LibTorch)" OFF)
 option(TEST3R_FUZZ "Build only the libFuzzer targets of the parsers (clang, no LibTorch)" OFF)
 

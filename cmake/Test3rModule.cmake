@@ -49,6 +49,26 @@ function(test3r_pch_for_torch_sources)
   endforeach()
 endfunction()
 
+# test3r_unity_for_torch_sources(TARGET SOURCES...)
+# With TEST3R_UNITY_BUILD, the target's sources that reach LibTorch are compiled a few to a
+# unit, so that the 11 s load of the precompiled header is paid once per unit instead of once
+# per file (the 46 such units of the `test3r` target were 875 of its 1,015 CPU-seconds); the
+# others, a few seconds each without it, stay units of their own.
+function(test3r_unity_for_torch_sources target)
+  if(NOT TEST3R_UNITY_BUILD)
+    return()
+  endif()
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON
+                        UNITY_BUILD_BATCH_SIZE ${TEST3R_UNITY_BATCH_SIZE})
+  foreach(src ${ARGN})
+    test3r_reaches_torch(${src} reaches)
+    if(NOT reaches)
+      set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR}
+                                  PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+    endif()
+  endforeach()
+endfunction()
+
 # test3r_module(NAME DEPS ... [TEST_DEPS ...] [PCH])
 # One folder per concern: src/test3r/NAME/*.cc becomes library test3r_NAME, except
 #   *_test.cc     the GoogleTest binary test3r_NAME_tests, registered with CTest, linking the
@@ -79,6 +99,7 @@ function(test3r_module name)
   target_include_directories(test3r_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(test3r_${name} PUBLIC ${ARG_DEPS})
   target_compile_options(test3r_${name} PRIVATE ${TEST3R_WARNINGS})
+  test3r_unity_for_torch_sources(test3r_${name} ${lib_sources})
   if(ARG_PCH)
     target_precompile_headers(test3r_${name} PRIVATE <torch/torch.h>)
   else()

@@ -56,6 +56,10 @@ c10::Device ResolveDevice(const RuntimeOptions& o) {
   FailOption("device", o.device, "expected cpu or cuda");
 }
 
+void SynchronizeDevice(const c10::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
 at::ScalarType ResolveDtype(const RuntimeOptions& o) {
   if (o.dtype == "auto") {
     // bf16 matrix products run several times the fp32 rate only with native bf16; emulated, they

@@ -38,6 +38,9 @@ struct RuntimeOptions {
 // LibTorch 1.13 has no CPU half kernels) with a one-line Error naming the value.
 c10::Device ResolveDevice(const RuntimeOptions& options);
 
+// Waits for the device's queued work (CUDA); returns at once on the CPU. For timings.
+void SynchronizeDevice(const c10::Device& device);
+
 // Where the model's weights are (CPU for a model without parameters).
 c10::Device ModelDevice(Dust3r& model);
 at::ScalarType ResolveDtype(const RuntimeOptions& options);

@@ -25,17 +25,13 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-void Sync(const c10::Device& device) {
-  if (device.is_cuda()) torch::cuda::synchronize();
-}
-
 template <typename F>
 double BestSeconds(int iters, const c10::Device& device, F&& fn) {
   double best = 1e30;
   for (int i = 0; i < iters; ++i) {
     const auto t0 = Clock::now();
     fn();
-    Sync(device);
+    model::SynchronizeDevice(device);
     best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
   }
   return best;
@@ -50,7 +46,7 @@ void RunOneTttStep(model::Dust3r& net, int64_t H, int64_t W) {
                    torch::rand({1, 3, H, W}, opts))
       .backward();
   net->set_checkpointing(false);
-  Sync(device);
+  model::SynchronizeDevice(device);
 }
 
 void CheckIters(int iters) {
@@ -109,10 +105,10 @@ TttStepTimes TimeTttStep(model::Dust3r& net, int64_t H, int64_t W, int64_t promp
   at::Tensor ref = torch::rand({1, 3, H, W}, opts), s1 = torch::rand({1, 3, H, W}, opts),
              s2 = torch::rand({1, 3, H, W}, opts);
   auto timed = [&](auto&& fn) {
-    Sync(device);
+    model::SynchronizeDevice(device);
     const auto t0 = Clock::now();
     auto r = fn();
-    Sync(device);
+    model::SynchronizeDevice(device);
     return std::make_pair(r, std::chrono::duration<double>(Clock::now() - t0).count());
   };
   auto backward = [&](const at::Tensor& loss) {

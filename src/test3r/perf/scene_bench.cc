@@ -24,20 +24,13 @@
 #include "test3r/util/cpu.h"
 #include "test3r/util/error.h"
 #include "test3r/util/memory.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::perf {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
-void Sync(const c10::Device& device) {
-  if (device.is_cuda()) torch::cuda::synchronize();
-}
-
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -75,10 +68,10 @@ std::vector<SceneInferenceRow> TimeSceneInference(model::Dust3r& net, int64_t h,
     row.pairs = static_cast<int>(edges.size());
     auto t0 = Clock::now();
     const align::PairPredictions pc = recon::InferPairs(net, sub, edges, opt, &row.cached);
-    row.cached_seconds = Since(t0);
+    row.cached_seconds = SecondsSince(t0);
     t0 = Clock::now();
     const align::PairPredictions pn = recon::InferPairsNaive(net, sub, edges, opt, &row.naive);
-    row.naive_seconds = Since(t0);
+    row.naive_seconds = SecondsSince(t0);
     for (size_t e = 0; e < edges.size(); ++e) {
       row.max_difference =
           std::max(row.max_difference, (pc.pts3d_j[e] - pn.pts3d_j[e]).abs().max().item<double>());
@@ -133,12 +126,12 @@ AlignmentRow TimeAlignment(const std::string& spec, int64_t h, int64_t w, int it
   auto t0 = Clock::now();
   align::GlobalAligner ga(p, opt);
   ga.Init();
-  Sync(device);
-  row.init_seconds = Since(t0);
+  model::SynchronizeDevice(device);
+  row.init_seconds = SecondsSince(t0);
   t0 = Clock::now();
   ga.Optimize();  // opt.niter steps
-  Sync(device);
-  row.iterations_per_second = iters / Since(t0);
+  model::SynchronizeDevice(device);
+  row.iterations_per_second = iters / SecondsSince(t0);
   row.peak_memory_mb = PeakResidentMemoryMb();
   return row;
 }

@@ -10,20 +10,13 @@
 #include "test3r/util/error.h"
 #include "test3r/util/finite.h"
 #include "test3r/util/memory.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::recon {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-void Sync(const c10::Device& device) {
-  if (device.is_cuda()) torch::cuda::synchronize();
-}
-
-double Since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
 
 at::Tensor As4d(const at::Tensor& image, size_t index) {
   if (image.dim() == 3) return image.unsqueeze(0);
@@ -115,18 +108,18 @@ model::PairOutput InferPair(model::Dust3r& net, const at::Tensor& image1, const 
     e1 = net->encode(x1);
     e2 = net->encode(x2);
   }
-  Sync(device);
-  t.encoder = Since(start);
+  model::SynchronizeDevice(device);
+  t.encoder = SecondsSince(start);
   start = Clock::now();
   const model::Decoded d = net->decode(e1, e2);
-  Sync(device);
-  t.decoder = Since(start);
+  model::SynchronizeDevice(device);
+  t.decoder = SecondsSince(start);
   start = Clock::now();
   model::PairOutput out;
   out.view1 = net->head(1, d.view1, e1.height, e1.width);
   out.view2 = net->head(2, d.view2, e2.height, e2.width);
-  Sync(device);
-  t.heads = Since(start);
+  model::SynchronizeDevice(device);
+  t.heads = SecondsSince(start);
   CheckFiniteOutput(out.view1.pts3d, out.view1.conf, "view 1");
   CheckFiniteOutput(out.view2.pts3d, out.view2.conf, "view 2");
   return out;
@@ -177,8 +170,8 @@ std::vector<model::Encoded> EncodeImages(model::Dust3r& net, const std::vector<a
     }
   }
   for (int i = 0; i < n; ++i) cache[i] = cache[source[i]];
-  Sync(device);
-  st.encoder_seconds += Since(start);
+  model::SynchronizeDevice(device);
+  st.encoder_seconds += SecondsSince(start);
   return cache;
 }
 
@@ -218,8 +211,8 @@ align::PairPredictions DecodePairs(model::Dust3r& net, const std::vector<model::
     ++st.decoder_batches;
     if (progress) progress(std::min(total, s + batch), total);
   }
-  Sync(device);
-  st.decoder_seconds += Since(start);
+  model::SynchronizeDevice(device);
+  st.decoder_seconds += SecondsSince(start);
   return out;
 }
 
@@ -278,8 +271,8 @@ align::PairPredictions InferPairsNaive(model::Dust3r& net, const std::vector<at:
     st.pairs_decoded += static_cast<int>(x1.size());
     ++st.decoder_batches;
   }
-  Sync(device);
-  st.decoder_seconds += Since(start);
+  model::SynchronizeDevice(device);
+  st.decoder_seconds += SecondsSince(start);
   return out;
 }
 

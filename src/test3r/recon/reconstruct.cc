@@ -17,16 +17,13 @@
 #include "test3r/recon/sky.h"
 #include "test3r/util/error.h"
 #include "test3r/util/finite.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::recon {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double Since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
 
 int NumImages(const std::vector<align::Edge>& edges) {
   int n = 0;
@@ -249,7 +246,7 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
     // images, after every other input check.
     if (!align::NeedsSimilarity(r.scene_graph)) r.pairs = MakeScenePairs(r, o, nullptr);
   }
-  r.seconds.load = Since(start);
+  r.seconds.load = SecondsSince(start);
   // Everything about the inputs is checked before the network runs.
   const int n = input.predictions ? NumImages(r.pairs) : static_cast<int>(r.images.size());
   align::GlobalAlignOptions ga = AlignmentOptions(o, r.images, n);
@@ -275,7 +272,7 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
       r.pairs = MakeScenePairs(r, o, &similarity);
       if (o.ttt) encoded.clear();
     }
-    r.seconds.inference = Since(start);
+    r.seconds.inference = SecondsSince(start);
 
     start = Clock::now();
     if (o.ttt) {
@@ -289,7 +286,7 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
         tune.triplets.neighbours = align::Neighbours(static_cast<int>(r.images.size()), r.pairs);
       r.tuning = ttt::Tune(model, on_device, tune, hooks.ttt_progress);
     }
-    r.seconds.ttt = Since(start);
+    r.seconds.ttt = SecondsSince(start);
 
     start = Clock::now();
     inference.storage = PairStorageFor(o, r.pairs);
@@ -297,13 +294,13 @@ ReconstructResult Reconstruct(model::Dust3r* net, SceneInput input, const Recons
                                                  hooks.inference_progress)
                                     : DecodePairs(model, encoded, r.pairs, inference, &r.inference,
                                                   hooks.inference_progress);
-    r.seconds.inference += Since(start);
+    r.seconds.inference += SecondsSince(start);
     if (hooks.after_inference) hooks.after_inference(r);
   }
 
   start = Clock::now();
   r.scene = Align(r.predictions, r.images, o, ga, hooks.alignment_progress, &r.used_pair_viewer);
-  r.seconds.alignment = Since(start);
+  r.seconds.alignment = SecondsSince(start);
   // Degenerate predictions (points behind the cameras) or too high a learning rate: an error, not
   // NaN in the exports.
   const std::string diverged =

@@ -28,6 +28,11 @@ class ProgressBar {
 // Ends the bar's line, if one was drawn, so that the next output starts on its own line.
 void EndBar(std::optional<ProgressBar>* bar);
 
+// Seconds from `start` to now.
+inline double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
 // Seconds since construction.
 class Stopwatch {
  public:
