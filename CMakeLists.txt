@@ -71,6 +71,12 @@ endif()
 # Each module's DEPS are the modules its library code includes (docs/design.md lists the same,
 # and the module_dependencies test checks the includes against that list).
 test3r_module(util   DEPS torch nlohmann_json::nlohmann_json PCH)
+# at::parallel_for is a header template that runs its whole range on the calling thread unless
+# the caller is compiled with OpenMP (_OPENMP; LibTorch's CPU threading is OpenMP's in Debian's
+# build and the PyPI wheel's): the fused attention and the alignment's pairwise term call it,
+# so everything that links the core compiles with -fopenmp (the precompiled header included).
+find_package(OpenMP REQUIRED)
+target_link_libraries(test3r_util PUBLIC OpenMP::OpenMP_CXX)
 test3r_module(io     DEPS test3r_util)
 test3r_module(model  DEPS test3r_io)
 test3r_module(align  DEPS test3r_util TEST_DEPS test3r_io)
