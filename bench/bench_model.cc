@@ -11,7 +11,9 @@
 #include "test3r/model/blocks.h"
 #include "test3r/model/dust3r.h"
 #include "test3r/model/flops.h"
+#include "test3r/model/runtime.h"
 #include "test3r/model/weights.h"
+#include "test3r/util/memory.h"
 #include "test3r/util/threads.h"
 
 namespace {
@@ -55,6 +57,25 @@ void BM_Encoder(benchmark::State& state) {
                          benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The encoder with each CPU attention (range(2): 1 = test3r's fused kernel, 0 = LibTorch's:
+// at::scaled_dot_product_attention on LibTorch 2.x), interleaved in one process so that the
+// machine's drift does not decide the comparison: --benchmark_repetitions=N
+// --benchmark_enable_random_interleaving=true.
+void BM_EncoderAttention(benchmark::State& state) {
+  torch::NoGradGuard no_grad;
+  const int64_t H = state.range(0), W = state.range(1);
+  const auto which = state.range(2) != 0 ? test3r::model::CpuAttention::kFused
+                                         : test3r::model::CpuAttention::kLibTorch;
+  at::Tensor img = torch::rand({2, 3, H, W});
+  test3r::model::SetCpuAttention(which);
+  for (auto _ : state) benchmark::DoNotOptimize(Model()->encode(img).tokens);
+  test3r::model::SetCpuAttention(test3r::model::CpuAttention::kFused);
+  state.SetLabel(state.range(2) != 0 ? "fused" : "libtorch");
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(2 * test3r::model::EncoderFlops(Model()->config(), H, W) / 1e9,
+                         benchmark::Counter::kIsIterationInvariantRate);
+}
+
 void BM_DecoderAndHeads(benchmark::State& state) {
   torch::NoGradGuard no_grad;
   const int64_t H = state.range(0), W = state.range(1);
@@ -68,6 +89,12 @@ void BM_DecoderAndHeads(benchmark::State& state) {
 
 BENCHMARK(BM_Encoder)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DecoderAndHeads)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EncoderAttention)
+    ->ArgsProduct({{384}, {512}, {0, 1}})
+    ->ArgsProduct({{224}, {224}, {0, 1}})
+    ->ArgNames({"H", "W", "fused"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // Attention alone at ViT-L's shape (B = 2, 16 heads, hd 64) for N = M tokens: the fused CPU
 // kernel (range(1) = 1) against the unfused matmul + float32 softmax + matmul (range(1) = 0).
@@ -110,6 +137,10 @@ BENCHMARK(BM_Sgemm)->Arg(1024)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   test3r::EnsurePassiveOpenMpWait(argv);
+  // The thread pools and allocator as the CLI sets them: LibTorch 1.13 alone would take half the
+  // cores, and fresh pages for every large tensor would be timed with the ops.
+  test3r::model::ApplyThreads(test3r::model::RuntimeOptions{});
+  test3r::TuneMallocForTensorLoops();
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

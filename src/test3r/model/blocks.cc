@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 
@@ -92,8 +93,15 @@ at::Tensor AttentionProbabilities(const at::Tensor& q, const at::Tensor& k, doub
 }  // namespace
 #endif
 
+namespace {
+std::atomic<CpuAttention> cpu_attention{CpuAttention::kFused};
+}  // namespace
+
+void SetCpuAttention(CpuAttention which) { cpu_attention = which; }
+CpuAttention GetCpuAttention() { return cpu_attention; }
+
 bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
-  return FusedAttentionSupports(q, k, v);
+  return cpu_attention == CpuAttention::kFused && FusedAttentionSupports(q, k, v);
 }
 
 at::Tensor UnfusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,

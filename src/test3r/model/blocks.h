@@ -98,6 +98,13 @@ struct AttentionStats {
   int64_t calls = 0;
 };
 void SetAttentionStats(AttentionStats* stats);  // nullptr: none (the default)
+
+// Which kernel ScaledDotProductAttention gives the CPU float32 / bf16 inputs that the fused
+// kernel takes: that kernel (the default), or LibTorch's own (UnfusedAttention), so that a
+// benchmark can compare the two in one process. Process-wide; set it before the model runs.
+enum class CpuAttention { kFused, kLibTorch };
+void SetCpuAttention(CpuAttention which);
+CpuAttention GetCpuAttention();
 bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
 // ATen's attention: at::scaled_dot_product_attention on LibTorch >= 2; before, q k^T, a float32
 // softmax and P v, differentiated by autograd (it keeps the N x M probabilities).
