@@ -47,30 +47,20 @@ Dust3r& Model() {
   return model;
 }
 
+// The encoder of two images at H x W with each CPU attention (range(2): 1 = test3r's fused
+// kernel, 0 = LibTorch's: at::scaled_dot_product_attention on LibTorch 2.x), so that one process
+// compares the two, interleaved if asked (--benchmark_repetitions=N
+// --benchmark_enable_random_interleaving=true), and the machine's drift does not decide.
 void BM_Encoder(benchmark::State& state) {
   torch::NoGradGuard no_grad;
   const int64_t H = state.range(0), W = state.range(1);
+  const bool fused = state.range(2) != 0;
   at::Tensor img = torch::rand({2, 3, H, W});
-  for (auto _ : state) benchmark::DoNotOptimize(Model()->encode(img).tokens);
-  state.counters["GFLOP/s"] =
-      benchmark::Counter(2 * test3r::model::EncoderFlops(Model()->config(), H, W) / 1e9,
-                         benchmark::Counter::kIsIterationInvariantRate);
-}
-
-// The encoder with each CPU attention (range(2): 1 = test3r's fused kernel, 0 = LibTorch's:
-// at::scaled_dot_product_attention on LibTorch 2.x), interleaved in one process so that the
-// machine's drift does not decide the comparison: --benchmark_repetitions=N
-// --benchmark_enable_random_interleaving=true.
-void BM_EncoderAttention(benchmark::State& state) {
-  torch::NoGradGuard no_grad;
-  const int64_t H = state.range(0), W = state.range(1);
-  const auto which = state.range(2) != 0 ? test3r::model::CpuAttention::kFused
-                                         : test3r::model::CpuAttention::kLibTorch;
-  at::Tensor img = torch::rand({2, 3, H, W});
-  test3r::model::SetCpuAttention(which);
+  test3r::model::SetCpuAttention(fused ? test3r::model::CpuAttention::kFused
+                                       : test3r::model::CpuAttention::kLibTorch);
   for (auto _ : state) benchmark::DoNotOptimize(Model()->encode(img).tokens);
   test3r::model::SetCpuAttention(test3r::model::CpuAttention::kFused);
-  state.SetLabel(state.range(2) != 0 ? "fused" : "libtorch");
+  state.SetLabel(fused ? "fused" : "libtorch");
   state.counters["GFLOP/s"] =
       benchmark::Counter(2 * test3r::model::EncoderFlops(Model()->config(), H, W) / 1e9,
                          benchmark::Counter::kIsIterationInvariantRate);
@@ -87,14 +77,12 @@ void BM_DecoderAndHeads(benchmark::State& state) {
   }
 }
 
-BENCHMARK(BM_Encoder)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_DecoderAndHeads)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_EncoderAttention)
-    ->ArgsProduct({{384}, {512}, {0, 1}})
-    ->ArgsProduct({{224}, {224}, {0, 1}})
+BENCHMARK(BM_Encoder)
+    ->ArgsProduct({{384}, {512}, {1, 0}})
+    ->ArgsProduct({{224}, {224}, {1, 0}})
     ->ArgNames({"H", "W", "fused"})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DecoderAndHeads)->Args({384, 512})->Args({224, 224})->Unit(benchmark::kMillisecond);
 
 // Attention alone at ViT-L's shape (B = 2, 16 heads, hd 64) for N = M tokens: the fused CPU
 // kernel (range(1) = 1) against the unfused matmul + float32 softmax + matmul (range(1) = 0).

@@ -39,14 +39,18 @@ function(test3r_reaches_torch file out)
   set(${out} ${result} PARENT_SCOPE)
 endfunction()
 
-function(test3r_pch_for_torch_sources)
+# Sets source property PROPERTY to ON on each of SOURCES whose includes do not reach LibTorch.
+function(test3r_mark_sources_without_torch property)
   foreach(src ${ARGN})
     test3r_reaches_torch(${src} reaches)
     if(NOT reaches)
-      set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR}
-                                  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+      set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR} PROPERTIES ${property} ON)
     endif()
   endforeach()
+endfunction()
+
+function(test3r_pch_for_torch_sources)
+  test3r_mark_sources_without_torch(SKIP_PRECOMPILE_HEADERS ${ARGN})
 endfunction()
 
 # test3r_unity_for_torch_sources(TARGET SOURCES...)
@@ -60,13 +64,7 @@ function(test3r_unity_for_torch_sources target)
   endif()
   set_target_properties(${target} PROPERTIES UNITY_BUILD ON
                         UNITY_BUILD_BATCH_SIZE ${TEST3R_UNITY_BATCH_SIZE})
-  foreach(src ${ARGN})
-    test3r_reaches_torch(${src} reaches)
-    if(NOT reaches)
-      set_source_files_properties(${src} DIRECTORY ${PROJECT_SOURCE_DIR}
-                                  PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
-    endif()
-  endforeach()
+  test3r_mark_sources_without_torch(SKIP_UNITY_BUILD_INCLUSION ${ARGN})
 endfunction()
 
 # test3r_module(NAME DEPS ... [TEST_DEPS ...] [PCH])

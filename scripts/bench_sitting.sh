@@ -46,7 +46,7 @@ python3 scripts/trace_table.py "$OUT/test3r_512_trace.json" > "$OUT/test3r_1.13_
 for tree in build build-torch2; do
   [ -x "$tree/test3r_bench" ] || continue
   TEST3R_BENCH_FULL=1 "$tree/test3r_bench" --benchmark_min_time=0.01 \
-    --benchmark_filter='BM_Encoder/384|BM_DecoderAndHeads/384|BM_Encoder/224|BM_DecoderAndHeads/224|Attention/tokens:(196|768)/|Sgemm' \
+    --benchmark_filter='BM_Encoder/H:384/W:512/fused:1|BM_DecoderAndHeads/384|BM_Encoder/H:224/W:224/fused:1|BM_DecoderAndHeads/224|Attention/tokens:(196|768)/|Sgemm' \
     --benchmark_format=json > "$OUT/stages_$tree.json"
 done
 echo "bench_sitting: wrote $OUT"

@@ -15,6 +15,7 @@
 #include "test3r/util/error.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/memory.h"
+#include "test3r/util/progress.h"
 
 namespace fs = std::filesystem;
 
@@ -532,8 +533,7 @@ EvalSummary RunEvaluation(const EvalOptions& options, const ReconstructFn& recon
     // give the same bytes.
     const std::string record = SceneRecordJson(options.dataset, r, settings);
     SceneResult stored = SceneFromJson(options.dataset, io::ParseJsonWithInfinity(record, ""));
-    stored.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stored.seconds = SecondsSince(start);
     stored.rerun_reason = rerun_reason;
     results.push_back(stored);
     if (!out.empty()) {

@@ -7,7 +7,9 @@
 #include <cmath>
 
 #include "test3r/model/attention.h"
+#include "test3r/model/runtime.h"
 #include "test3r/util/cpu.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::model {
 
@@ -98,7 +100,6 @@ std::atomic<CpuAttention> cpu_attention{CpuAttention::kFused};
 }  // namespace
 
 void SetCpuAttention(CpuAttention which) { cpu_attention = which; }
-CpuAttention GetCpuAttention() { return cpu_attention; }
 
 bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
   return cpu_attention == CpuAttention::kFused && FusedAttentionSupports(q, k, v);
@@ -132,8 +133,8 @@ at::Tensor ScaledDotProductAttention(const at::Tensor& q, const at::Tensor& k,
   if (stats == nullptr) return attend();
   const auto start = std::chrono::steady_clock::now();
   at::Tensor out = attend();
-  if (out.is_cuda()) torch::cuda::synchronize();
-  stats->seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  SynchronizeDevice(out.device());
+  stats->seconds += SecondsSince(start);
   stats->gflop += 4.0 * q.size(0) * q.size(1) * q.size(2) * k.size(2) * q.size(3) / 1e9;
   ++stats->calls;
   return out;

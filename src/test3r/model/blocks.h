@@ -104,7 +104,6 @@ void SetAttentionStats(AttentionStats* stats);  // nullptr: none (the default)
 // benchmark can compare the two in one process. Process-wide; set it before the model runs.
 enum class CpuAttention { kFused, kLibTorch };
 void SetCpuAttention(CpuAttention which);
-CpuAttention GetCpuAttention();
 bool UsesFusedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
 // ATen's attention: at::scaled_dot_product_attention on LibTorch >= 2; before, q k^T, a float32
 // softmax and P v, differentiated by autograd (it keeps the N x M probabilities).

@@ -18,6 +18,7 @@
 #include "test3r/util/format.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/memory.h"
+#include "test3r/util/progress.h"
 
 namespace test3r::perf {
 
@@ -32,7 +33,7 @@ double BestSeconds(int iters, const c10::Device& device, F&& fn) {
     const auto t0 = Clock::now();
     fn();
     model::SynchronizeDevice(device);
-    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
+    best = std::min(best, SecondsSince(t0));
   }
   return best;
 }
@@ -109,7 +110,7 @@ TttStepTimes TimeTttStep(model::Dust3r& net, int64_t H, int64_t W, int64_t promp
     const auto t0 = Clock::now();
     auto r = fn();
     model::SynchronizeDevice(device);
-    return std::make_pair(r, std::chrono::duration<double>(Clock::now() - t0).count());
+    return std::make_pair(r, SecondsSince(t0));
   };
   auto backward = [&](const at::Tensor& loss) {
     return timed([&] {

@@ -21,6 +21,7 @@
 #include "test3r/util/format.h"
 #include "test3r/util/fs.h"
 #include "test3r/util/memory.h"
+#include "test3r/util/progress.h"
 
 namespace fs = std::filesystem;
 
@@ -292,7 +293,7 @@ TrainResult Train(model::Dust3r& model, const PairSampler& data, const TrainOpti
     refresh_work();
     entry.regr1 = loss.regr1;
     entry.regr2 = loss.regr2;
-    entry.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    entry.seconds = SecondsSince(start);
     log.push_back(entry);
     result.log.push_back(entry);
     if (progress) progress(entry, o.steps);

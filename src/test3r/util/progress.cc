@@ -35,9 +35,7 @@ void EndBar(std::optional<ProgressBar>* bar) {
   bar->reset();
 }
 
-double Stopwatch::Seconds() const {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-}
+double Stopwatch::Seconds() const { return SecondsSince(start_); }
 
 std::string FormatStages(const std::vector<std::pair<std::string, double>>& stages) {
   std::ostringstream out;
